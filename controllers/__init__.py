@@ -1,0 +1,6 @@
+"""The paper's controllers as policies over ``PumaImpedance-v0``'s observation (SB3 ``predict`` shape)."""
+
+from .fourier import FourierSeriesImpedanceController
+from .voltage import VoltageImpedanceController
+
+__all__ = ["FourierSeriesImpedanceController", "VoltageImpedanceController"]

@@ -1,0 +1,266 @@
+"""Time integration of the electrically driven arm over one control period.
+
+The state is ``y = [q, q', Ia]``; the voltage ``u`` is held over the period ``h``.
+The armature circuit (3) is stiff (``L/R`` is 0.3 ms on the wrist, less than the
+1 ms period, so explicit schemes at 1 ms diverge) but *linear* in the current, so
+the scheme below advances it exactly and integrates the slow mechanics with the
+trapezoidal rule.
+
+**Exponential-trapezoidal predictor-corrector** (second order, stiffly accurate).
+Over ``[0, h]`` assume the joint velocity is linear, ``v(s) = v0 + (v1 - v0) s / h``.
+Then (3), ``Ia' = -a Ia + (u - Ke v(s)) / L`` with ``a = R/L`` and ``Ke = Kb / r``, has
+the closed-form solution
+
+    Ia(h)  = E Ia0 + c1 (u - Ke v0)/L - Ke (v1 - v0)/(L h) g
+    mean Ia = alpha Ia0 + beta (u - Ke v0)/L - Ke (v1 - v0) psi / (L h)
+
+with ``E = exp(-a h)``, ``c1 = (1 - E)/a``, ``g = h/a - (1 - E)/a^2``,
+``alpha = (1 - E)/(a h)``, ``beta = g / h`` and
+``psi = (h^2/(2a) - h/a^2 + (1 - E)/a^3) / h``.  The mechanics use the exact mean
+current in both trapezoid nodes:
+
+1. predictor: ``(M(q0) + diag(Kt Ke psi / L)) a0 = Kt Ib0 - Bv v0 - n(q0, v0) - J0^T F0``
+   where ``Ib0`` is the mean current for ``v1 = v0`` and ``Kt = Km / r``,
+   ``Bv = Bm / r^2``; the extra diagonal makes the back-EMF coupling implicit and is
+   solved by one ABA call on a copy of the model whose armature carries it.  With
+   this choice ``a0`` is also exactly the acceleration at ``t = 0`` for the mean current
+   of step 3, so no second call at ``q0`` is needed;
+2. ``v1* = v0 + h a0``, ``q1* = q0 + h v0 + h^2 a0 / 2``;
+3. corrector: ``a1 = ABA(q1*, v1*, Kt Ib - Bv v1* - J1*^T F1*)``, ``Ib = Ib0 - Ke psi a0 / L``;
+4. ``v1 = v0 + h (a0 + a1)/2``, ``q1 = q0 + h (v0 + v1)/2`` and ``Ia(h)`` from the
+   closed form with this ``v1``.
+
+Two ABA calls and one kinematics call per period.  On the paper's 4 s scenario with
+a recorded voltage sequence the end-effector position stays within about 4e-6 m of a
+DOP853 solution at ``rtol = 1e-10`` (tests/test_integration.py); the error falls as
+``h^2`` when the period is sub-divided (``substeps``).
+
+All steps are written as products of precomputed coefficient matrices with one
+work vector, so a step is a handful of NumPy calls (see :meth:`step_reference` for
+the same scheme written term by term).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Callable
+
+import numpy as np
+import pinocchio as pin
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .plant import ElectromechanicalPlant
+
+__all__ = ["ExponentialTrapezoid", "circuit_coefficients", "reference_trajectory"]
+
+# slots of the work vector
+_Q0, _V0, _I0, _U, _F0, _A0, _F1, _A1 = (slice(6 * k, 6 * k + 6) for k in range(8))
+_NWORK = 48
+
+
+def circuit_coefficients(resistance: np.ndarray, inductance: np.ndarray, h: float) -> dict[str, np.ndarray]:
+    """Exact coefficients of the armature circuit over a period ``h`` (s) (see the module doc).
+
+    For ``a h`` small the closed forms lose digits to cancellation; they are then
+    evaluated by their Taylor series.
+    """
+    a = np.asarray(resistance, dtype=float) / np.asarray(inductance, dtype=float)
+    x = a * h
+    E = np.exp(-x)
+    em1 = -np.expm1(-x)  # 1 - E, accurate
+    with np.errstate(divide="ignore", invalid="ignore"):
+        c1 = em1 / a
+        g = h / a - em1 / a**2
+        psi_h = h**2 / (2 * a) - h / a**2 + em1 / a**3
+    small = x < 1e-3
+    if np.any(small):
+        xs = x[small]
+        hs = np.full_like(xs, h)
+        # series in x = a h
+        c1[small] = hs * (1 - xs / 2 + xs**2 / 6 - xs**3 / 24)
+        g[small] = hs**2 * (0.5 - xs / 6 + xs**2 / 24 - xs**3 / 120)
+        psi_h[small] = hs**3 * (1 / 6 - xs / 24 + xs**2 / 120 - xs**3 / 720)
+    return {
+        "E": E,  # Ia0 -> Ia(h)
+        "c1": c1,  # forcing (u - Ke v0)/L -> Ia(h)
+        "g": g,  # ramp Ke (v1 - v0)/(L h) -> Ia(h)
+        "alpha": c1 / h,  # Ia0 -> mean current
+        "beta": g / h,  # forcing -> mean current
+        "psi": psi_h / h,  # ramp -> mean current (times h)
+        "psi_h": psi_h,
+    }
+
+
+class ExponentialTrapezoid:
+    """The integrator of the module doc, bound to one plant.
+
+    :param plant: the plant it advances (its parameters are read at :meth:`configure`).
+    :param dt: control period (s), the voltage is held over it.
+    :param substeps: number of equal sub-steps per period (>= 1).
+    """
+
+    def __init__(self, plant: "ElectromechanicalPlant", dt: float, substeps: int = 1) -> None:
+        if not (math.isfinite(dt) and dt > 0):
+            raise ValueError(f"control_period must be finite and > 0 s, got {dt!r}")
+        if int(substeps) != substeps or substeps < 1:
+            raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
+        self.plant = plant
+        self.dt = float(dt)
+        self.substeps = int(substeps)
+        self.h = self.dt / self.substeps
+        self.work = np.zeros(_NWORK)
+        self._q1p = np.zeros(12)
+        self._tau = np.zeros(6)
+        self.meter = None
+        """Optional :class:`~puma_impedance_env.plant.EnergyMeter` fed after every sub-step."""
+        self.configure()
+
+    def configure(self) -> None:
+        """(Re)compute the coefficient matrices from the plant's current parameters."""
+        p = self.plant
+        h = self.h
+        motor = p.parameters.motor
+        Kt = motor.joint_torque_gain
+        Ke = motor.joint_emf_gain
+        Bv = motor.reflected_friction
+        invL = 1.0 / motor.L
+        c = circuit_coefficients(motor.R, motor.L, h)
+        self.coefficients = c
+        eye = np.eye(6)
+
+        def diag(v: np.ndarray) -> np.ndarray:
+            return np.diag(np.asarray(v, dtype=float))
+
+        # tau0 = Kt (alpha I0 + beta (u - Ke v0)/L) - Bv v0 - F0
+        T0 = np.zeros((6, _NWORK))
+        T0[:, _I0] = diag(Kt * c["alpha"])
+        T0[:, _U] = diag(Kt * c["beta"] * invL)
+        T0[:, _V0] = diag(-(Kt * c["beta"] * invL * Ke + Bv))
+        T0[:, _F0] = -eye
+        # predictor [q1*; v1*]
+        P = np.zeros((12, _NWORK))
+        P[:6, _Q0] = eye
+        P[:6, _V0] = h * eye
+        P[:6, _A0] = 0.5 * h * h * eye
+        P[6:, _V0] = eye
+        P[6:, _A0] = h * eye
+        # tau1 = Kt (Ib0 - Ke psi a0 / L) - Bv (v0 + h a0) - F1
+        T1 = T0.copy()
+        T1[:, _F0] = 0.0
+        T1[:, _F1] = -eye
+        T1[:, _A0] = diag(-(Kt * Ke * c["psi"] * invL + Bv * h))
+        # final state [q1; v1; I1]
+        Y = np.zeros((18, _NWORK))
+        Y[:6, _Q0] = eye
+        Y[:6, _V0] = h * eye
+        Y[:6, _A0] = 0.25 * h * h * eye
+        Y[:6, _A1] = 0.25 * h * h * eye
+        Y[6:12, _V0] = eye
+        Y[6:12, _A0] = 0.5 * h * eye
+        Y[6:12, _A1] = 0.5 * h * eye
+        Y[12:, _I0] = diag(c["E"])
+        Y[12:, _U] = diag(c["c1"] * invL)
+        Y[12:, _V0] = diag(-c["c1"] * invL * Ke)
+        ramp = -Ke * c["g"] * invL / h  # times (v1 - v0) = h (a0 + a1) / 2
+        Y[12:, _A0] = diag(0.5 * h * ramp)
+        Y[12:, _A1] = diag(0.5 * h * ramp)
+        self._T0, self._P, self._T1, self._Y = T0, P, T1, Y
+        # predictor model: armature + Kt Ke psi / L (implicit back-EMF)
+        self.implicit_armature = Kt * Ke * c["psi"] * invL
+
+    def step(self, u: np.ndarray) -> None:
+        """Advance the plant by one control period with the held (saturated) voltage ``u`` (V)."""
+        p = self.plant
+        w = self.work
+        y = p.state
+        tau = self._tau
+        pq = self._q1p
+        dot = np.dot
+        aba = pin.aba
+        model, data = p.model, p.data
+        model_aug, data_aug = p.model_implicit, p.data_implicit
+        w[_U] = u
+        meter = self.meter
+        for _ in range(self.substeps):
+            if meter is not None:
+                y_before = y.copy()
+                contact0 = p.force > 0.0
+                xdot0 = float(p.tip_jacobian()[0] @ y[6:12])
+            w[:18] = y
+            w[_F0] = p.contact_torque
+            dot(self._T0, w, out=tau)
+            w[_A0] = aba(model_aug, data_aug, y[:6], y[6:12], tau)
+            dot(self._P, w, out=pq)
+            w[_F1] = p.update_contact(pq[:6], pq[6:])
+            dot(self._T1, w, out=tau)
+            w[_A1] = aba(model, data, pq[:6], pq[6:], tau)
+            dot(self._Y, w, out=y)
+            p.update_contact(y[:6], y[6:12])
+            if meter is not None:
+                contact = contact0 or p.force > 0.0
+                xdot1 = float(p.tip_jacobian()[0] @ y[6:12])
+                meter.accumulate(y_before, y, u, self.h, xdot0, xdot1, contact)
+
+    def step_reference(self, state: np.ndarray, u: np.ndarray, force: Callable[[np.ndarray, np.ndarray], np.ndarray]) -> np.ndarray:
+        """The same scheme written term by term (slow; used by the tests to check :meth:`step`).
+
+        :param state: ``[q, q', Ia]`` (18,).
+        :param u: held voltage (6,) (V).
+        :param force: ``(q, v) -> J(q)^T F_ext`` (6,) (N m).
+        :returns: the state after one period.
+        """
+        p = self.plant
+        motor = p.parameters.motor
+        Kt, Ke, Bv, L = motor.joint_torque_gain, motor.joint_emf_gain, motor.reflected_friction, motor.L
+        c = self.coefficients
+        h = self.h
+        y = np.array(state, dtype=float)
+        for _ in range(self.substeps):
+            q0, v0, I0 = y[:6], y[6:12], y[12:]
+            forcing = (u - Ke * v0) / L
+            Ib0 = c["alpha"] * I0 + c["beta"] * forcing
+            a0 = pin.aba(p.model_implicit, p.data_implicit, q0, v0, Kt * Ib0 - Bv * v0 - force(q0, v0))
+            v1p = v0 + h * a0
+            q1p = q0 + h * v0 + 0.5 * h * h * a0
+            Ib = Ib0 - Ke * c["psi"] * a0 / L
+            a1 = pin.aba(p.model, p.data, q1p, v1p, Kt * Ib - Bv * v1p - force(q1p, v1p))
+            v1 = v0 + 0.5 * h * (a0 + a1)
+            q1 = q0 + 0.5 * h * (v0 + v1)
+            I1 = c["E"] * I0 + c["c1"] * forcing - Ke * (v1 - v0) / (L * h) * c["g"]
+            y = np.concatenate([q1, v1, I1])
+        return y
+
+
+def reference_trajectory(
+    plant: "ElectromechanicalPlant",
+    state0: np.ndarray,
+    voltages: np.ndarray,
+    dt: float,
+    rtol: float = 1e-10,
+    atol: float = 1e-12,
+    method: str = "DOP853",
+) -> np.ndarray:
+    """Tight reference solution with SciPy's ``solve_ivp`` and the same held voltages.
+
+    Integrates the continuous model :meth:`ElectromechanicalPlant.derivative` over
+    each control period separately (the voltage jumps at period boundaries).
+
+    :param plant: supplies the model and parameters (its own state is not touched).
+    :param state0: initial ``[q, q', Ia]`` (18,).
+    :param voltages: applied (saturated) voltages, shape (T, 6) (V).
+    :param dt: control period (s).
+    :returns: states at the period boundaries, shape (T + 1, 18).
+    """
+    from scipy.integrate import solve_ivp
+
+    voltages = np.asarray(voltages, dtype=float)
+    out = np.empty((len(voltages) + 1, 18))
+    y = np.array(state0, dtype=float)
+    out[0] = y
+    for n, u in enumerate(voltages):
+        sol = solve_ivp(lambda t, yy: plant.derivative(yy, u), (0.0, dt), y, method=method, rtol=rtol, atol=atol)
+        if not sol.success:  # pragma: no cover
+            raise RuntimeError(f"reference solver failed at period {n}: {sol.message}")
+        y = sol.y[:, -1]
+        out[n + 1] = y
+    return out

@@ -1,0 +1,273 @@
+"""The task: the desired circular trajectory and the target impedance (paper, section 4, eq. (17)).
+
+* :class:`CircleTrajectory` gives the desired pose ``x_d(t)`` and its first two time
+  derivatives.  The default is the paper's ``x_d(t) = [0.4 + 0.2 sin(pi t),
+  -0.2 cos(pi t), 0.4, pi/2, pi/4, 0]``: a 0.2 m circle in the horizontal plane
+  ``z = 0.4 m``, 2 s per lap, constant orientation (roll, pitch, yaw).
+* :class:`TargetImpedance` holds the target impedance of eq. (17),
+  ``M_R (x_t'' - x_d'') + B_R (x_t' - x_d') + K_R (x_t - x_d) = -F_ext``, with the
+  paper's ``M_R = 0.5``, ``B_R = 100``, ``K_R = 1500`` on every axis.
+* :class:`ImpedanceIntegrator` advances ``x_t`` exactly over one control period with
+  the measured force held (zero-order hold), as a digital controller would.  The env
+  and the controllers share it.
+
+Units: positions m, angles rad, forces N (torques N m on the angular axes); the
+impedance parameters are per axis (``M_R`` in kg, ``B_R`` in N s/m, ``K_R`` in N/m on
+the translational axes, the rotational analogues on the angular ones).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+from typing import Any
+
+import numpy as np
+from scipy.linalg import expm
+
+from ._util import coerce_dataclass
+
+__all__ = ["CircleTrajectory", "TargetImpedance", "ImpedanceIntegrator"]
+
+_PLANES = {"xy": (0, 1), "xz": (0, 2), "yz": (1, 2)}
+
+
+@dataclass(frozen=True, eq=False)
+class CircleTrajectory:
+    """Desired end-effector pose moving on a circle at constant orientation.
+
+    ``p_d(t) = center + radius (sin(w t + phase) e1 - cos(w t + phase) e2)`` with
+    ``w = 2 pi / period`` and ``(e1, e2)`` the axes of ``plane``; the orientation is
+    constant.  Default: the paper's section 4.
+    """
+
+    center: Any = (0.4, 0.0, 0.4)
+    """Circle centre in the base frame (m)."""
+    radius: float = 0.2
+    """Circle radius (m), >= 0."""
+    period: float = 2.0
+    """Time per lap (s), > 0."""
+    plane: str = "xy"
+    """Plane of the circle: ``"xy"``, ``"xz"`` or ``"yz"``."""
+    orientation: Any = (math.pi / 2, math.pi / 4, 0.0)
+    """Constant ``[roll, pitch, yaw]`` (rad)."""
+    phase: float = 0.0
+    """Phase at ``t = 0`` (rad)."""
+
+    def __post_init__(self) -> None:
+        center = np.array(self.center, dtype=float)
+        if center.shape != (3,) or not np.all(np.isfinite(center)):
+            raise ValueError(f"trajectory center must be 3 finite numbers (m), got {self.center!r}")
+        orientation = np.array(self.orientation, dtype=float)
+        if orientation.shape != (3,) or not np.all(np.isfinite(orientation)):
+            raise ValueError(f"trajectory orientation must be 3 finite angles (rad), got {self.orientation!r}")
+        if abs(math.cos(orientation[1])) < 1e-6:
+            raise ValueError("trajectory orientation pitch must stay away from +-pi/2 (roll-pitch-yaw singularity)")
+        if not (math.isfinite(self.radius) and self.radius >= 0):
+            raise ValueError(f"trajectory radius must be finite and >= 0 m, got {self.radius!r}")
+        if not (math.isfinite(self.period) and self.period > 0):
+            raise ValueError(f"trajectory period must be finite and > 0 s, got {self.period!r}")
+        if self.plane not in _PLANES:
+            raise ValueError(f"trajectory plane must be one of {sorted(_PLANES)}, got {self.plane!r}")
+        if not math.isfinite(self.phase):
+            raise ValueError(f"trajectory phase must be finite (rad), got {self.phase!r}")
+        center.setflags(write=False)
+        orientation.setflags(write=False)
+        object.__setattr__(self, "center", center)
+        object.__setattr__(self, "orientation", orientation)
+        object.__setattr__(self, "radius", float(self.radius))
+        object.__setattr__(self, "period", float(self.period))
+        object.__setattr__(self, "phase", float(self.phase))
+
+    @property
+    def angular_frequency(self) -> float:
+        """``w = 2 pi / period`` (rad/s)."""
+        return 2.0 * math.pi / self.period
+
+    def evaluate(self, t: float, out: np.ndarray | None = None) -> np.ndarray:
+        """``[x_d, x_d', x_d'']`` at time ``t`` (s), as a (3, 6) array (m, m/s, m/s^2; rad ...)."""
+        if out is None:
+            out = np.zeros((3, 6))
+        w = 2.0 * math.pi / self.period
+        th = w * t + self.phase
+        s, c = math.sin(th), math.cos(th)
+        i, j = _PLANES[self.plane]
+        rad = self.radius
+        out[0, :3] = self.center
+        out[0, i] += rad * s
+        out[0, j] -= rad * c
+        out[0, 3:] = self.orientation
+        out[1, :] = 0.0
+        out[1, i] = rad * w * c
+        out[1, j] = rad * w * s
+        out[2, :] = 0.0
+        out[2, i] = -rad * w * w * s
+        out[2, j] = rad * w * w * c
+        return out
+
+    def evaluate_many(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Vectorized :meth:`evaluate`: ``(x_d, x_d', x_d'')`` each of shape ``t.shape + (6,)``."""
+        t = np.asarray(t, dtype=float)
+        w = 2.0 * math.pi / self.period
+        th = w * t + self.phase
+        s, c = np.sin(th), np.cos(th)
+        i, j = _PLANES[self.plane]
+        x = np.zeros(t.shape + (6,))
+        dx = np.zeros_like(x)
+        ddx = np.zeros_like(x)
+        x[..., :3] = self.center
+        x[..., i] += self.radius * s
+        x[..., j] -= self.radius * c
+        x[..., 3:] = self.orientation
+        dx[..., i] = self.radius * w * c
+        dx[..., j] = self.radius * w * s
+        ddx[..., i] = -self.radius * w * w * s
+        ddx[..., j] = self.radius * w * w * c
+        return x, dx, ddx
+
+    def replace(self, **changes: Any) -> "CircleTrajectory":
+        return replace(self, **changes)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            f.name: (getattr(self, f.name).tolist() if isinstance(getattr(self, f.name), np.ndarray) else getattr(self, f.name))
+            for f in fields(self)
+        }
+
+    @classmethod
+    def coerce(cls, value: "CircleTrajectory | dict[str, Any] | None") -> "CircleTrajectory":
+        """From an instance, a dict of overrides or ``None`` (the paper's circle)."""
+        return coerce_dataclass(cls, value, "trajectory")
+
+
+def _axis_array(value: Any, name: str, allow_zero: bool) -> np.ndarray:
+    arr = np.array(value, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(6, float(arr))
+    if arr.shape != (6,):
+        raise ValueError(f"target impedance {name} must be a scalar or have shape (6,), got shape {arr.shape}")
+    bad = (arr < 0) if allow_zero else (arr <= 0)
+    if not np.all(np.isfinite(arr)) or np.any(bad):
+        bound = ">= 0" if allow_zero else "> 0"
+        raise ValueError(f"target impedance {name} must be finite and {bound} on every axis, got {arr.tolist()}")
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class TargetImpedance:
+    """Target impedance of eq. (17): ``M_R e'' + B_R e' + K_R e = -F_ext`` with ``e = x_t - x_d``.
+
+    Diagonal: one value per task axis (a scalar applies to all six).
+    """
+
+    mass: Any = 0.5
+    """Desired inertia ``M_R`` (kg on the translational axes), >= 0. Paper, section 4: 0.5."""
+    damping: Any = 100.0
+    """Desired damping ``B_R`` (N s/m), > 0. Paper: 100."""
+    stiffness: Any = 1500.0
+    """Desired stiffness ``K_R`` (N/m), >= 0. Paper: 1500."""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "mass", _axis_array(self.mass, "mass (M_R)", allow_zero=True))
+        object.__setattr__(self, "damping", _axis_array(self.damping, "damping (B_R)", allow_zero=False))
+        object.__setattr__(self, "stiffness", _axis_array(self.stiffness, "stiffness (K_R)", allow_zero=True))
+
+    def discretize(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Exact zero-order-hold discretization over ``dt`` (s).
+
+        Returns ``(Phi, Gamma)`` of shapes (12, 12) and (12, 6) such that the state
+        ``s = [e (6); e' (6)]`` advances as ``s+ = Phi s + Gamma F`` with the force ``F``
+        held over the period.  Axes with ``M_R = 0`` follow the first-order law
+        ``B_R e' + K_R e = -F``; their ``e'`` is the algebraic value with the held force.
+        """
+        if not (math.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be finite and > 0 s, got {dt!r}")
+        phi = np.zeros((12, 12))
+        gam = np.zeros((12, 6))
+        for i in range(6):
+            m, b, k = float(self.mass[i]), float(self.damping[i]), float(self.stiffness[i])
+            if m > 0:
+                aug = np.array([[0.0, 1.0, 0.0], [-k / m, -b / m, -1.0 / m], [0.0, 0.0, 0.0]])
+                ex = expm(aug * dt)
+                phi[np.ix_([i, 6 + i], [i, 6 + i])] = ex[:2, :2]
+                gam[[i, 6 + i], i] = ex[:2, 2]
+            else:
+                lam = k / b
+                decay = math.exp(-lam * dt)
+                # e+ = decay e - F * integral_0^dt exp(-lam s) ds / b
+                integral = dt if lam == 0 else -math.expm1(-lam * dt) / lam
+                phi[i, i] = decay
+                gam[i, i] = -integral / b
+                # e'+ = -(K e+ + F) / b
+                phi[6 + i, i] = -k / b * decay
+                gam[6 + i, i] = -k / b * gam[i, i] - 1.0 / b
+        return phi, gam
+
+    def equilibrium_force(self, desired_x: float, wall_position: float, wall_stiffness: float) -> float:
+        """Steady contact force (N) on the wall when ``x = x_t`` and ``x_d`` rests at ``desired_x`` (m).
+
+        From ``K_R (x_t - x_d) = -f`` and ``f = k_e (x_t - x_e)``:
+        ``f = k_e K_R (x_d - x_e) / (K_R + k_e)`` (first task axis).
+        """
+        k = float(self.stiffness[0])
+        pen = desired_x - wall_position
+        if pen <= 0:
+            return 0.0
+        return wall_stiffness * k * pen / (k + wall_stiffness)
+
+    def replace(self, **changes: Any) -> "TargetImpedance":
+        return replace(self, **changes)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {f.name: getattr(self, f.name).tolist() for f in fields(self)}
+
+    @classmethod
+    def coerce(cls, value: "TargetImpedance | dict[str, Any] | None") -> "TargetImpedance":
+        """From an instance, a dict of overrides or ``None`` (the paper's values)."""
+        return coerce_dataclass(cls, value, "target_impedance")
+
+
+class ImpedanceIntegrator:
+    """Advances the target pose ``x_t`` of eq. (17) over control periods (force held).
+
+    Works on one system (state shape (12,)) or a batch (``batch=N``: state (N, 12)).
+    The state is ``[x_t - x_d, x_t' - x_d']``; ``x_t = x_d + state[:6]``.
+
+    :param impedance: the target impedance.
+    :param dt: control period (s).
+    :param batch: number of independent copies, or ``None`` for a single one.
+    """
+
+    def __init__(self, impedance: TargetImpedance, dt: float, batch: int | None = None) -> None:
+        self.impedance = impedance
+        self.dt = float(dt)
+        self.phi, self.gamma = impedance.discretize(self.dt)
+        # one product per step: [state; F] -> state+
+        self._transition = np.ascontiguousarray(np.hstack([self.phi, self.gamma]))
+        self._transition_t = np.ascontiguousarray(self._transition.T)
+        shape = (18,) if batch is None else (int(batch), 18)
+        self._augmented = np.zeros(shape)
+        self.state = self._augmented[..., :12]
+        """``[x_t - x_d, x_t' - x_d']`` (a view, updated in place)."""
+        self._next = np.zeros(shape[:-1] + (12,))
+
+    def reset(self, index: Any = Ellipsis) -> None:
+        """Start at ``x_t = x_d``, ``x_t' = x_d'`` (eq. (17) at rest), for all or some batch rows."""
+        self._augmented[index] = 0.0
+
+    def step(self, force: np.ndarray) -> np.ndarray:
+        """Advance one period with the generalized force ``F_ext`` (6,) or (N, 6) held; returns the state."""
+        aug = self._augmented
+        aug[..., 12:] = force
+        if aug.ndim == 1:
+            np.dot(self._transition, aug, out=self._next)
+        else:
+            np.dot(aug, self._transition_t, out=self._next)
+        aug[..., :12] = self._next
+        return self.state
+
+    def target(self, desired: np.ndarray) -> np.ndarray:
+        """``[x_t, x_t']`` as (2, 6) (or (N, 2, 6)) from ``desired`` whose first two rows are ``[x_d, x_d']``."""
+        s = self.state.reshape(self.state.shape[:-1] + (2, 6))
+        return desired[..., :2, :] + s

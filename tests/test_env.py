@@ -1,0 +1,328 @@
+"""The env's interface: registration, spaces, info, checkers, determinism, errors, wall, termination, rendering."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import puma_impedance_env
+from puma_impedance_env import MotorParameters, OBS_INDEX
+from puma_impedance_env.env import OBS_SIZE
+
+SIGNALS = ["time", "q", "dq", "current", "x", "dx", "f_ext", "x_d", "dx_d", "ddx_d", "x_t", "dx_t"]
+
+
+def test_make_works_in_a_fresh_process_without_importing_the_package():
+    code = (
+        "import sys, gymnasium as gym\n"
+        "env = gym.make('PumaImpedance-v0')\n"
+        "assert 'puma_impedance_env' not in sys.argv\n"
+        "print(env.spec.max_episode_steps, type(env.unwrapped).__name__)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.split() == ["4000", "PumaImpedanceEnv"]
+
+
+def test_make_after_import_and_spec():
+    env = gym.make("PumaImpedance-v0")
+    assert isinstance(env.unwrapped, puma_impedance_env.PumaImpedanceEnv)
+    assert env.spec.max_episode_steps == 4000
+    assert env.unwrapped.dt == 1e-3
+
+
+def test_spaces_and_layout():
+    env = gym.make("PumaImpedance-v0")
+    a = env.action_space
+    assert a.shape == (6,) and a.dtype == np.float32
+    np.testing.assert_array_equal(a.low, -60.0)
+    np.testing.assert_array_equal(a.high, 60.0)
+    o = env.observation_space
+    assert o.shape == (OBS_SIZE,) == (67,) and o.dtype == np.float32
+    index = env.unwrapped.obs_index
+    assert list(index) == SIGNALS
+    covered = np.concatenate([np.arange(OBS_SIZE)[s] for s in index.values()])
+    np.testing.assert_array_equal(covered, np.arange(OBS_SIZE))
+
+
+def test_info_carries_the_signals_in_float64():
+    env = gym.make("PumaImpedance-v0")
+    obs, info = env.reset(seed=0)
+    for name in SIGNALS:
+        assert name in info
+    obs, reward, terminated, truncated, info = env.step(np.full(6, 3.0, dtype=np.float32))
+    for name in SIGNALS[1:]:
+        assert info[name].dtype == np.float64 and info[name].shape == (6,)
+        np.testing.assert_array_equal(obs[OBS_INDEX[name]], info[name].astype(np.float32))
+    assert info["time"] == pytest.approx(1e-3)
+    np.testing.assert_array_equal(info["voltage"], 3.0)
+    assert reward == pytest.approx(info["reward_position"] + info["reward_orientation"] + info["reward_voltage"])
+    assert info["termination_reason"] == ""
+    # info arrays are copies: a later step does not change them
+    kept = info["q"].copy()
+    env.step(np.zeros(6))
+    np.testing.assert_array_equal(info["q"], kept)
+
+
+def test_initial_state_is_the_papers():
+    env = gym.make("PumaImpedance-v0")
+    _, info = env.reset(seed=0)
+    np.testing.assert_allclose(info["x"], [0.4, -0.2, 0.4, np.pi / 2, np.pi / 4, 0.0], atol=1e-4)
+    np.testing.assert_array_equal(info["dq"], 0.0)
+    np.testing.assert_array_equal(info["current"], 0.0)
+    np.testing.assert_array_equal(info["x_t"], info["x_d"])
+
+
+def test_gymnasium_and_sb3_checkers_pass():
+    from gymnasium.utils.env_checker import check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # volts are the physical (non-normalized) action interface
+        check_env(gym.make("PumaImpedance-v0").unwrapped)
+        sb3_check_env(gym.make("PumaImpedance-v0"), warn=False)
+
+
+def _rollout(env: gym.Env, seed: int, steps: int = 300) -> np.ndarray:
+    obs, _ = env.reset(seed=seed)
+    rng = np.random.default_rng(7)
+    out = [obs]
+    for _ in range(steps):
+        obs, *_ = env.step(rng.uniform(-30, 30, 6).astype(np.float32))
+        out.append(obs)
+    return np.array(out)
+
+
+def test_same_seed_same_trajectory_bit_for_bit():
+    kwargs = dict(randomization=True, sensor_noise=True)
+    a = _rollout(gym.make("PumaImpedance-v0", **kwargs), seed=11)
+    b = _rollout(gym.make("PumaImpedance-v0", **kwargs), seed=11)
+    np.testing.assert_array_equal(a, b)
+    c = _rollout(gym.make("PumaImpedance-v0", **kwargs), seed=12)
+    assert not np.array_equal(a, c)
+    env = gym.make("PumaImpedance-v0")
+    np.testing.assert_array_equal(_rollout(env, seed=1), _rollout(env, seed=2))  # nothing random without randomization
+
+
+@pytest.mark.parametrize(
+    "action, message",
+    [
+        (np.array([0, 0, np.nan, 0, 0, 0.0]), "finite"),
+        (np.array([0, 0, 0, 0, 0, np.inf]), "finite"),
+        (np.zeros(5), "shape"),
+        (np.zeros((2, 6)), "shape"),
+    ],
+)
+def test_bad_actions_raise_and_leave_the_state_untouched(action, message):
+    env = gym.make("PumaImpedance-v0")
+    env.reset(seed=0)
+    env.step(np.full(6, 10.0))
+    state = env.unwrapped.plant.state.copy()
+    time = env.unwrapped._time
+    with pytest.raises(ValueError, match=message):
+        env.step(action)
+    np.testing.assert_array_equal(env.unwrapped.plant.state, state)
+    assert env.unwrapped._time == time
+    ref = gym.make("PumaImpedance-v0")
+    ref.reset(seed=0)
+    ref.step(np.full(6, 10.0))
+    np.testing.assert_array_equal(env.step(np.ones(6))[0], ref.step(np.ones(6))[0])
+
+
+def test_saturation_per_motor():
+    env = gym.make("PumaImpedance-v0", motor={"v_max": 40.0})
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(np.array([100.0, -100.0, 39.0, -39.0, 40.0, 41.0]))
+    np.testing.assert_array_equal(info["voltage"], [40.0, -40.0, 39.0, -39.0, 40.0, 40.0])
+    np.testing.assert_array_equal(info["saturated"], [True, True, False, False, False, True])
+    assert env.action_space.high[0] == 40.0
+
+
+def test_wall_force_law():
+    # the initial tip is at x = 0.4 m: a wall at 0.37 m is penetrated by 0.03 m
+    env = gym.make("PumaImpedance-v0", wall_position=0.37, wall_stiffness=2000.0)
+    _, info = env.reset(seed=0)
+    pen = info["x"][0] - 0.37
+    assert pen > 0
+    assert info["f_ext"][0] == pytest.approx(2000.0 * pen, rel=1e-12)
+    np.testing.assert_array_equal(info["f_ext"][1:], 0.0)
+    free = gym.make("PumaImpedance-v0", wall_position=0.45)
+    _, info = free.reset(seed=0)
+    assert info["f_ext"][0] == 0.0
+    # damping acts only in contact and never pulls
+    damped = gym.make("PumaImpedance-v0", wall_position=0.37, wall_stiffness=2000.0, wall_damping=500.0)
+    damped.reset(seed=0)
+    _, _, _, _, info = damped.step(np.zeros(6))
+    plant = damped.unwrapped.plant
+    jx = plant.tip_jacobian()[0]
+    expected = max(0.0, 2000.0 * (info["x"][0] - 0.37) + 500.0 * float(jx @ plant.dq))
+    assert info["f_ext"][0] == pytest.approx(expected, rel=1e-12)
+
+
+def test_contact_force_enters_the_dynamics_as_jacobian_transpose():
+    env = gym.make("PumaImpedance-v0", wall_position=0.37)
+    env.reset(seed=0)
+    plant = env.unwrapped.plant
+    jx = env.unwrapped.arm.geometric_jacobian(plant.q)[0]
+    np.testing.assert_allclose(plant.contact_torque, plant.force * jx, atol=1e-12)
+    np.testing.assert_allclose(plant.generalized_contact_force(plant.q, plant.dq), plant.contact_torque, atol=1e-12)
+
+
+def test_target_equals_desired_before_contact():
+    env = gym.make("PumaImpedance-v0")
+    env.reset(seed=0)
+    for _ in range(100):
+        _, _, _, _, info = env.step(np.zeros(6))
+        assert info["f_ext"][0] == 0.0
+        np.testing.assert_allclose(info["x_t"], info["x_d"], atol=1e-15)
+        np.testing.assert_allclose(info["dx_t"], info["dx_d"], atol=1e-15)
+
+
+def test_divergence_terminates_with_a_reason_and_no_nan():
+    env = gym.make("PumaImpedance-v0")
+    env.reset(seed=0)
+    obs, *_ = env.step(np.zeros(6))
+    plant = env.unwrapped.plant
+
+    def diverge(u):
+        plant.state[3] = np.nan
+
+    plant.integrator.step = diverge
+    obs2, _, terminated, truncated, info = env.step(np.zeros(6))
+    assert terminated and not truncated
+    assert "non-finite" in info["termination_reason"]
+    assert np.all(np.isfinite(obs2))
+    np.testing.assert_array_equal(obs2[OBS_INDEX["q"]], obs[OBS_INDEX["q"]])
+
+
+def test_penetration_and_speed_bounds_terminate():
+    env = gym.make("PumaImpedance-v0", wall_position=0.25, max_penetration=0.1)
+    env.reset(seed=0)
+    _, _, terminated, _, info = env.step(np.zeros(6))
+    assert terminated and "penetration" in info["termination_reason"]
+    env = gym.make("PumaImpedance-v0", max_joint_velocity=0.05)
+    env.reset(seed=0)
+    for _ in range(200):
+        _, _, terminated, _, info = env.step(np.full(6, 60.0))
+        if terminated:
+            break
+    assert terminated and "speed" in info["termination_reason"]
+
+
+def test_time_limit_truncates():
+    env = gym.make("PumaImpedance-v0", max_episode_steps=5)
+    env.reset(seed=0)
+    flags = [env.step(np.zeros(6))[3] for _ in range(5)]
+    assert flags == [False] * 4 + [True]
+
+
+def test_parameters_are_overridable_and_readable():
+    env = gym.make(
+        "PumaImpedance-v0",
+        motor={"R": 3.0, "L": 1e-3},
+        wall_position=0.5,
+        wall_stiffness=8000.0,
+        trajectory={"radius": 0.1},
+        target_impedance={"stiffness": 1000.0},
+        control_period=2e-3,
+    )
+    u = env.unwrapped
+    assert u.motor == MotorParameters(R=3.0, L=1e-3)
+    np.testing.assert_array_equal(u.motor.R, 3.0)
+    assert u.wall.position == 0.5 and u.wall.stiffness == 8000.0
+    assert u.trajectory.radius == 0.1
+    np.testing.assert_array_equal(u.target_impedance.stiffness, 1000.0)
+    assert u.dt == 2e-3
+    assert u.arm.pose(u.initial_joint_positions).shape == (6,)
+    assert u.arm.jacobian(u.initial_joint_positions).shape == (6, 6)
+    assert u.arm.model.nq == 6
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"wall_stiffness": -1.0}, "wall_stiffness"),
+        ({"wall_damping": -1.0}, "wall_damping"),
+        ({"control_period": 0.0}, "control_period"),
+        ({"motor": {"L": -1e-3}}, "MotorParameters.L"),
+        ({"motor": {"R": [1.0, 2.0]}}, "MotorParameters.R"),
+        ({"motor": {"v_max": 0.0}}, "v_max"),
+        ({"motor": {"resistance": 1.0}}, "unknown"),
+        ({"trajectory": {"period": -1.0}}, "period"),
+        ({"substeps": 0}, "substeps"),
+        ({"max_penetration": 0.0}, "max_penetration"),
+        ({"randomization": {"link_mass": (1.2, 0.8)}}, "link_mass"),
+        ({"sensor_noise": {"force_std": -1.0}}, "force_std"),
+        ({"render_mode": "ascii"}, "render_mode"),
+        ({"initial_joint_positions": [0.0] * 5}, "initial_joint_positions"),
+    ],
+)
+def test_invalid_parameters_fail_at_construction_with_their_name(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        gym.make("PumaImpedance-v0", **kwargs)
+
+
+def test_randomization_changes_the_plant_not_the_nominal_model():
+    env = gym.make("PumaImpedance-v0", randomization=True)
+    _, info = env.reset(seed=3)
+    u = env.unwrapped
+    actual = u.plant_parameters
+    assert u.motor == MotorParameters()  # nominal, what controllers see
+    ratio = actual.motor.R / u.motor.R
+    assert np.all((ratio >= 0.7) & (ratio <= 1.3)) and not np.allclose(ratio, 1.0)
+    np.testing.assert_allclose(actual.motor.Km / u.motor.Km, actual.motor.Kb / u.motor.Kb)
+    assert 2000.0 <= actual.wall.stiffness <= 20000.0
+    assert abs(actual.wall.position - 0.55) <= 0.02
+    assert np.all((actual.link_mass_scale >= 0.8) & (actual.link_mass_scale <= 1.2))
+    assert info["plant_parameters"]["wall"]["stiffness"] == actual.wall.stiffness
+    env.reset(seed=4)
+    assert env.unwrapped.plant_parameters.wall.stiffness != actual.wall.stiffness
+
+
+def test_link_mass_randomization_changes_the_dynamics():
+    env = gym.make("PumaImpedance-v0", randomization={"link_mass": (1.5, 1.5), "wall_stiffness": None})
+    env.reset(seed=0)
+    plant = env.unwrapped.plant
+    nominal = gym.make("PumaImpedance-v0").unwrapped
+    nominal.reset(seed=0)
+    q = plant.q.copy()
+    g_scaled = plant.derivative(np.concatenate([q, np.zeros(12)]), np.zeros(6))[6:12]
+    g_nominal = nominal.plant.derivative(np.concatenate([q, np.zeros(12)]), np.zeros(6))[6:12]
+    assert not np.allclose(g_scaled, g_nominal)
+
+
+def test_sensor_noise_only_on_measurements():
+    env = gym.make("PumaImpedance-v0", sensor_noise={"current_std": 0.5, "force_std": 2.0})
+    env.reset(seed=0)
+    diffs = []
+    for _ in range(300):
+        _, _, _, _, info = env.step(np.full(6, 5.0))
+        diffs.append(info["current"] - info["current_true"])
+        assert info["f_ext_true"][1] == 0.0
+    assert 0.4 < np.std(diffs) < 0.6
+
+
+def test_rgb_array_rendering():
+    env = gym.make("PumaImpedance-v0", render_mode="rgb_array")
+    env.reset(seed=0)
+    first = env.render()
+    assert first.dtype == np.uint8 and first.ndim == 3 and first.shape[2] == 3
+    for _ in range(300):
+        env.step(np.full(6, 20.0))
+    second = env.render()
+    assert second.shape == first.shape and not np.array_equal(first, second)
+    env.close()
+
+
+def test_human_rendering_runs_headless(monkeypatch):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    env = gym.make("PumaImpedance-v0", render_mode="human")
+    env.reset(seed=0)
+    env.step(np.zeros(6))
+    env.close()

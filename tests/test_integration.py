@@ -1,0 +1,102 @@
+"""Integration accuracy against a tight reference solver, and the fused step against its plain formula."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from puma_impedance_env.arm import PAPER_INITIAL_JOINT_POSITIONS, PumaArm
+from puma_impedance_env.integration import circuit_coefficients, reference_trajectory
+from puma_impedance_env.plant import ElectromechanicalPlant, PlantParameters
+
+DT = 1e-3
+
+
+def _tip_positions(plant: ElectromechanicalPlant, states: np.ndarray) -> np.ndarray:
+    data = plant.model.createData()
+    out = np.empty((len(states), 3))
+    for k, y in enumerate(states):
+        pin.framesForwardKinematics(plant.model, data, y[:6])
+        out[k] = data.oMf[plant.ee_frame].translation
+    return out
+
+
+def _simulate(plant: ElectromechanicalPlant, voltages: np.ndarray) -> np.ndarray:
+    plant.reset(np.array(PAPER_INITIAL_JOINT_POSITIONS))
+    out = np.empty((len(voltages) + 1, 18))
+    out[0] = plant.state
+    for n, u in enumerate(voltages):
+        plant.step(u)
+        out[n + 1] = plant.state
+    return out
+
+
+@pytest.fixture(scope="module")
+def reference(recorded_voltages):
+    plant = ElectromechanicalPlant(PumaArm(), PlantParameters(), DT)
+    y0 = np.concatenate([PAPER_INITIAL_JOINT_POSITIONS, np.zeros(12)])
+    states = reference_trajectory(plant, y0, recorded_voltages, DT, rtol=1e-10, atol=1e-12)
+    return plant, states
+
+
+def test_end_effector_within_1e5_of_dop853_over_the_4s_scenario(reference, recorded_voltages):
+    plant, ref_states = reference
+    fast = _simulate(plant, recorded_voltages)
+    err = np.linalg.norm(_tip_positions(plant, fast) - _tip_positions(plant, ref_states), axis=1)
+    # the recorded run presses on the wall for most of the time: contact is exercised
+    assert np.mean(_tip_positions(plant, ref_states)[:, 0] > plant.wall.position) > 0.2
+    assert err.max() < 1e-5, f"max end-effector error {err.max():.3e} m"
+
+
+def test_error_falls_as_h_squared(reference, recorded_voltages):
+    """Second order: halving the step divides the error by about four."""
+    _, ref_states = reference
+    n = 1000
+    errors = []
+    for substeps in (1, 2):
+        plant = ElectromechanicalPlant(PumaArm(), PlantParameters(), DT, substeps=substeps)
+        fast = _simulate(plant, recorded_voltages[:n])
+        errors.append(np.abs(fast[:, :6] - ref_states[: n + 1, :6]).max())
+    ratio = errors[0] / errors[1]
+    assert 3.0 < ratio < 5.5, f"error ratio {ratio:.2f} for h -> h/2 (errors {errors})"
+
+
+def test_explicit_scheme_at_1ms_diverges():
+    """The motivation for the exact circuit update: explicit Euler at 1 ms blows up on the wrist circuits."""
+    plant = ElectromechanicalPlant(PumaArm(), PlantParameters(), DT)
+    y = np.concatenate([PAPER_INITIAL_JOINT_POSITIONS, np.zeros(12)])
+    u = np.full(6, 5.0)
+    with np.errstate(all="ignore"):
+        for _ in range(200):
+            y = y + DT * plant.derivative(y, u)
+            if not np.all(np.isfinite(y)) or np.abs(y[12:]).max() > 1e6:
+                break
+    assert not np.all(np.isfinite(y)) or np.abs(y[12:]).max() > 1e6
+
+
+def test_fused_step_equals_the_plain_formula(recorded_voltages):
+    plant = ElectromechanicalPlant(PumaArm(), PlantParameters(), DT, substeps=2)
+    plant.reset(np.array(PAPER_INITIAL_JOINT_POSITIONS))
+    for u in recorded_voltages[:400]:  # reaches the wall at ~0.28 s
+        plant.step(u)
+    for u in recorded_voltages[400:420]:
+        before = plant.state.copy()
+        expected = plant.integrator.step_reference(before, u, plant.generalized_contact_force)
+        plant.step(u)
+        assert plant.force > 0
+        np.testing.assert_allclose(plant.state, expected, rtol=0, atol=1e-12)
+
+
+def test_circuit_coefficients_are_the_exact_solution():
+    """For constant velocity the current update is the exact solution of L I' + R I = u - Ke v."""
+    R, L, h = np.array([2.1, 6.7, 1e-3]), np.array([2e-3, 2e-3, 2e-3]), 1e-3
+    c = circuit_coefficients(R, L, h)
+    a = R / L
+    np.testing.assert_allclose(c["E"], np.exp(-a * h), rtol=1e-14)
+    np.testing.assert_allclose(c["c1"], (1 - np.exp(-a * h)) / a, rtol=1e-12)
+    # series branch (a h < 1e-3) continuous with the closed form
+    small = circuit_coefficients(np.array([1e-3]), np.array([2e-3]), h)
+    a_s = 0.5
+    closed = h / a_s - (1 - np.exp(-a_s * h)) / a_s**2
+    np.testing.assert_allclose(small["g"], closed, rtol=1e-8)
