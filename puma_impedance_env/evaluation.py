@@ -1,0 +1,208 @@
+"""Running a policy on the env and the metrics of the reproduction table.
+
+Any object with an SB3-shaped ``predict(obs, state=None, episode_start=None,
+deterministic=True) -> (action, state)`` works: the classical controllers, SB3
+models, or the residual agents.  The metrics are computed from what the env reports
+in ``info``; the reference-model error ``||x - xr||`` uses the paper's reference
+model (22) (``Kp = 8000``, ``Kd = 80``) driven by the env's target ``x_t``, the
+same for every policy.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import gymnasium as gym
+import numpy as np
+
+__all__ = ["EpisodeRecord", "run_episode", "episode_metrics", "Policy", "METRIC_UNITS"]
+
+
+class Policy(Protocol):
+    def predict(
+        self, observation: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> tuple[np.ndarray, Any]: ...
+
+
+@dataclass
+class EpisodeRecord:
+    """Per-step signals of one episode (after each step), float64."""
+
+    time: np.ndarray
+    x: np.ndarray
+    x_d: np.ndarray
+    x_t: np.ndarray
+    force: np.ndarray
+    voltage: np.ndarray
+    action: np.ndarray
+    saturated: np.ndarray
+    current: np.ndarray
+    reward: np.ndarray
+    reward_terms: dict[str, np.ndarray] = field(default_factory=dict)
+    initial_target: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    """``x_t`` at the reset (t = 0), where the reference model starts."""
+    termination_reason: str = ""
+    wall_clock: float = 0.0
+    dt: float = 1e-3
+    wall_position: float = 0.55
+
+    @property
+    def steps(self) -> int:
+        return len(self.time)
+
+
+def run_episode(env: gym.Env, policy: Policy, seed: int | None = None, max_steps: int | None = None) -> EpisodeRecord:
+    """One episode of ``policy`` on ``env`` (reset with ``seed``), recorded.
+
+    The policy's wall-clock cost is included in ``wall_clock`` (env + policy).
+    """
+    obs, info = env.reset(seed=seed)
+    initial_target = np.array(info["x_t"], dtype=float)
+    if hasattr(policy, "reset"):
+        policy.reset()
+    keys = ("time", "x", "x_d", "x_t", "voltage", "saturated", "current")
+    log: dict[str, list] = {k: [] for k in keys}
+    force, actions, rewards = [], [], []
+    terms: dict[str, list] = {"reward_position": [], "reward_orientation": [], "reward_voltage": []}
+    reason = ""
+    start = True
+    t0 = time.perf_counter()
+    n = 0
+    while True:
+        action, _ = policy.predict(obs, episode_start=np.array([start]), deterministic=True)
+        start = False
+        obs, reward, terminated, truncated, info = env.step(action)
+        n += 1
+        for k in keys:
+            log[k].append(info[k])
+        force.append(info["f_ext"][0])
+        actions.append(np.asarray(action, dtype=np.float64))
+        rewards.append(reward)
+        for k in terms:
+            terms[k].append(info[k])
+        if terminated or truncated or (max_steps is not None and n >= max_steps):
+            reason = info.get("termination_reason", "") if terminated else ""
+            break
+    wall = time.perf_counter() - t0
+    unwrapped = env.unwrapped
+    return EpisodeRecord(
+        time=np.asarray(log["time"], dtype=float),
+        x=np.asarray(log["x"]),
+        x_d=np.asarray(log["x_d"]),
+        x_t=np.asarray(log["x_t"]),
+        force=np.asarray(force, dtype=float),
+        voltage=np.asarray(log["voltage"]),
+        action=np.asarray(actions),
+        saturated=np.asarray(log["saturated"], dtype=bool),
+        current=np.asarray(log["current"]),
+        reward=np.asarray(rewards, dtype=float),
+        reward_terms={k: np.asarray(v, dtype=float) for k, v in terms.items()},
+        initial_target=initial_target,
+        termination_reason=reason,
+        wall_clock=wall,
+        dt=float(unwrapped.dt),
+        wall_position=float(unwrapped.plant_parameters.wall.position),
+    )
+
+
+#: unit of each scalar metric (per-joint metrics are lists in the same unit)
+METRIC_UNITS: dict[str, str] = {
+    "first_contact_time": "s",
+    "peak_force": "N",
+    "mean_force": "N",
+    "rms_error_reference": "m",
+    "max_error_reference": "m",
+    "rms_error_target": "m",
+    "max_error_target": "m",
+    "rms_error_desired": "m",
+    "max_error_desired": "m",
+    "rms_orientation_error": "rad",
+    "max_orientation_error": "rad",
+    "max_voltage": "V",
+    "saturation_percent": "%",
+    "peak_current": "A",
+    "dominant_frequency": "Hz",
+    "mean_voltage_step": "V",
+    "return": "-",
+    "wall_clock": "s",
+}
+
+
+def reference_positions(record: EpisodeRecord, kp: float = 8000.0, kd: float = 80.0) -> np.ndarray:
+    """``xr`` of the reference model (22) driven by the recorded ``x_t``, aligned with ``record.x``.
+
+    Starts at rest at ``x_t(0) = x_d(0)`` (the reset), like the FS controller's own model.
+    """
+    from controllers.common.reference import SecondOrderReference
+
+    ref = SecondOrderReference(kp, kd, record.dt)
+    ref.resize(1)
+    previous = record.initial_target
+    ref.reset(previous[None, :])
+    out = np.empty_like(record.x)
+    for n in range(record.steps):
+        ref.step(previous[None, :], record.x_t[n][None, :])
+        out[n] = ref.position[0]
+        previous = record.x_t[n]
+    return out
+
+
+def _dominant_frequency(signal: np.ndarray, dt: float) -> float:
+    s = signal - signal.mean()
+    if len(s) < 4 or not np.any(s):
+        return 0.0
+    spectrum = np.abs(np.fft.rfft(s))
+    freqs = np.fft.rfftfreq(len(s), dt)
+    spectrum[0] = 0.0
+    return float(freqs[int(np.argmax(spectrum))])
+
+
+def episode_metrics(record: EpisodeRecord, steady_after: float = 1.0) -> dict[str, Any]:
+    """The reproduction table's metrics of one episode.
+
+    :param record: the episode.
+    :param steady_after: errors are taken over ``t > steady_after`` (s).
+    """
+    t = record.time
+    steady = t > steady_after
+    if not np.any(steady):
+        steady = np.ones_like(t, dtype=bool)
+    contact = record.force > 0
+    xr = reference_positions(record)
+
+    def norms(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return np.linalg.norm(a[:, :3] - b[:, :3], axis=1)
+
+    e_ref = norms(record.x, xr)[steady]
+    e_t = norms(record.x, record.x_t)[steady]
+    e_d = norms(record.x, record.x_d)[steady]
+    ang = record.x[:, 3:] - record.x_t[:, 3:]
+    ang = (ang + math.pi) % (2 * math.pi) - math.pi
+    e_o = np.linalg.norm(ang, axis=1)[steady]
+    vs = record.voltage[steady]
+    rms = lambda e: float(np.sqrt(np.mean(e**2)))  # noqa: E731
+    return {
+        "steps": record.steps,
+        "termination_reason": record.termination_reason,
+        "first_contact_time": float(t[np.argmax(contact)]) if np.any(contact) else None,
+        "peak_force": float(record.force.max()) if record.steps else 0.0,
+        "mean_force": float(record.force[contact].mean()) if np.any(contact) else 0.0,
+        "rms_error_reference": rms(e_ref),
+        "max_error_reference": float(e_ref.max()),
+        "rms_error_target": rms(e_t),
+        "max_error_target": float(e_t.max()),
+        "rms_error_desired": rms(e_d),
+        "max_error_desired": float(e_d.max()),
+        "rms_orientation_error": rms(e_o),
+        "max_orientation_error": float(e_o.max()),
+        "max_voltage": np.abs(record.voltage).max(axis=0).tolist(),
+        "saturation_percent": (100.0 * record.saturated.mean(axis=0)).tolist(),
+        "peak_current": np.abs(record.current).max(axis=0).tolist(),
+        "dominant_frequency": [_dominant_frequency(vs[:, j], record.dt) for j in range(vs.shape[1])],
+        "mean_voltage_step": float(np.abs(np.diff(record.voltage, axis=0)).mean()) if record.steps > 1 else 0.0,
+        "return": float(record.reward.sum()),
+        "wall_clock": float(record.wall_clock),
+    }
