@@ -13,7 +13,79 @@ from puma_impedance_env.task import ImpedanceIntegrator, TargetImpedance
 
 from .common import ImpedancePolicy, SecondOrderReference, TaskSpaceKinematics, lyapunov_solution, wrap_angles
 
-__all__ = ["FourierSeriesImpedanceController"]
+__all__ = ["FourierSeriesImpedanceController", "FourierSeriesEstimator"]
+
+
+class FourierSeriesEstimator:
+    """The FS estimate ``W_i^T Z(t)`` of the lumped uncertainty and its adaptation law (27)-(31).
+
+    Per batch row and task axis, ``W_i`` (``n_terms`` weights) follows
+    ``W_i' = Gamma^-1 (Z B^T P h_i - sigma W_i)`` with ``B = [0, 1]^T``, integrated by
+    explicit Euler over the control period.
+
+    :param n_terms: ``Upsilon``, number of Fourier terms (>= 1).
+    :param frequency: ``w`` (rad/s) of ``Z(t) = [1, cos wt, sin wt, cos 2wt, sin 2wt, ...]``.
+    :param gamma: ``Gamma = gamma I`` (> 0).
+    :param sigma: sigma-modification (>= 0).
+    :param P: the 2x2 solution of (34).
+    :param dt: control period (s).
+    """
+
+    def __init__(self, n_terms: int, frequency: float, gamma: float, sigma: float, P: np.ndarray, dt: float) -> None:
+        if int(n_terms) != n_terms or n_terms < 1:
+            raise ValueError(f"n_terms must be an integer >= 1, got {n_terms!r}")
+        if not (math.isfinite(frequency) and frequency >= 0):
+            raise ValueError(f"frequency must be finite and >= 0 rad/s, got {frequency!r}")
+        if not (math.isfinite(gamma) and gamma > 0):
+            raise ValueError(f"gamma must be finite and > 0, got {gamma!r}")
+        if not (math.isfinite(sigma) and sigma >= 0):
+            raise ValueError(f"sigma must be finite and >= 0, got {sigma!r}")
+        self.n_terms = int(n_terms)
+        self.frequency = float(frequency)
+        self.gamma = float(gamma)
+        self.sigma = float(sigma)
+        self.P = np.asarray(P, dtype=float)
+        self.dt = float(dt)
+        self._harmonics = np.arange(1, self.n_terms // 2 + 1, dtype=float)
+        self.weights = np.zeros((1, 6, self.n_terms))
+        """``W_i`` per batch row and task axis, (B, 6, n_terms)."""
+
+    def resize(self, batch: int) -> None:
+        self.weights = np.zeros((batch, 6, self.n_terms))
+
+    def reset(self, rows: object = Ellipsis) -> None:
+        """``W(0) = 0``."""
+        self.weights[rows] = 0.0
+
+    def basis(self, t: np.ndarray) -> np.ndarray:
+        """``Z(t)`` (B, n_terms) for times ``t`` (B,) (s)."""
+        t = np.asarray(t, dtype=float).reshape(-1)
+        if t.shape[0] == 1 and self.n_terms <= 5:
+            wt = self.frequency * float(t[0])
+            row = (1.0, math.cos(wt), math.sin(wt), math.cos(2.0 * wt), math.sin(2.0 * wt))
+            return np.array([row[: self.n_terms]])
+        Z = np.empty((t.shape[0], self.n_terms))
+        Z[:, 0] = 1.0
+        if self.n_terms > 1:
+            phase = t[:, None] * (self.frequency * self._harmonics)[None, :]
+            n_cos = (self.n_terms) // 2
+            n_sin = (self.n_terms - 1) // 2
+            Z[:, 1::2] = np.cos(phase[:, :n_cos])
+            Z[:, 2::2] = np.sin(phase[:, :n_sin])
+        return Z
+
+    def estimate(self, Z: np.ndarray) -> np.ndarray:
+        """``W_i^T Z`` per batch row and axis, (B, 6)."""
+        return np.einsum("bik,bk->bi", self.weights, Z)
+
+    def update(self, Z: np.ndarray, h_position: np.ndarray, h_velocity: np.ndarray) -> None:
+        """One period of (31) with ``h = [h_position, h_velocity]`` (each (B, 6))."""
+        s = self.P[1, 0] * h_position + self.P[1, 1] * h_velocity  # B^T P h, (B, 6)
+        gain = self.dt / self.gamma
+        if self.sigma > 0:
+            self.weights *= 1.0 - gain * self.sigma
+        s *= gain
+        self.weights += s[:, :, None] * Z[:, None, :]
 
 
 class FourierSeriesImpedanceController(ImpedancePolicy):
@@ -73,77 +145,60 @@ class FourierSeriesImpedanceController(ImpedancePolicy):
     ) -> None:
         super().__init__(env)
         unwrapped = env.unwrapped
-        for name, value in (("kp", kp), ("kd", kd), ("gamma", gamma)):
+        for name, value in (("kp", kp), ("kd", kd)):
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {value!r}")
-        if not (math.isfinite(sigma) and sigma >= 0):
-            raise ValueError(f"sigma must be finite and >= 0, got {sigma!r}")
-        if int(n_terms) != n_terms or n_terms < 1:
-            raise ValueError(f"n_terms must be an integer >= 1, got {n_terms!r}")
         if mapping not in ("inverse", "transpose"):
             raise ValueError(f"mapping must be 'inverse' or 'transpose', got {mapping!r}")
-        self.kp, self.kd, self.gamma, self.sigma = float(kp), float(kd), float(gamma), float(sigma)
-        self.n_terms = int(n_terms)
-        self.frequency = float(unwrapped.trajectory.angular_frequency if frequency is None else frequency)
-        if not (math.isfinite(self.frequency) and self.frequency >= 0):
-            raise ValueError(f"frequency must be finite and >= 0 rad/s, got {frequency!r}")
+        self.kp, self.kd = float(kp), float(kd)
         self.corrective = bool(corrective)
         self.mapping = mapping
         self.P = lyapunov_solution(self.kp, self.kd, lyapunov_q)
+        w = unwrapped.trajectory.angular_frequency if frequency is None else frequency
+        self.estimator = FourierSeriesEstimator(n_terms, float(w), gamma, sigma, self.P, self.dt)
         self.target_impedance = TargetImpedance.coerce(target_impedance)
         self.kinematics = TaskSpaceKinematics(links)
         self.impedance = ImpedanceIntegrator(self.target_impedance, self.dt, batch=1)
         self.reference = SecondOrderReference(self.kp, self.kd, self.dt)
-        self.weights = np.zeros((1, 6, self.n_terms))
-        """``W_i`` per batch row and task axis, (B, 6, n_terms)."""
 
-    # --- pieces ----------------------------------------------------------------------
-    def basis(self, t: np.ndarray) -> np.ndarray:
-        """``Z(t)`` (B, n_terms): ``[1, cos wt, sin wt, cos 2wt, sin 2wt, ...]``."""
-        t = np.asarray(t, dtype=float).reshape(-1)
-        Z = np.empty((t.shape[0], self.n_terms))
-        Z[:, 0] = 1.0
-        for k in range(1, self.n_terms):
-            harmonic = (k + 1) // 2
-            Z[:, k] = np.cos(harmonic * self.frequency * t) if k % 2 == 1 else np.sin(harmonic * self.frequency * t)
-        return Z
+    @property
+    def weights(self) -> np.ndarray:
+        """The FS weights ``W_i`` (B, 6, n_terms)."""
+        return self.estimator.weights
 
     def _allocate(self, batch: int) -> None:
         self.impedance = ImpedanceIntegrator(self.target_impedance, self.dt, batch=batch)
         self.reference.resize(batch)
-        self.weights = np.zeros((batch, 6, self.n_terms))
+        self.estimator.resize(batch)
 
     def _reset_rows(self, obs: np.ndarray, rows: np.ndarray) -> None:
         self.impedance.reset(rows)
         self.reference.reset(self.signal(obs, "x_d")[rows], None, rows)
-        self.weights[rows] = 0.0
+        self.estimator.reset(rows)
 
     def _act(self, obs: np.ndarray) -> np.ndarray:
         t = self.signal(obs, "time")[:, 0]
         x_d = self.signal(obs, "x_d")
         dx_d = self.signal(obs, "dx_d")
         force = self.signal(obs, "f_ext")
-        x, dx, J = self.kinematics.measure(self.signal(obs, "q"), self.signal(obs, "dq"))
+        x, dx = self.kinematics.measure(self.signal(obs, "q"), self.signal(obs, "dq"))
         x_t = x_d + self.impedance.state[:, :6]
-        # task-space errors; angles wrapped
-        err_t = x_t - x
-        err_t[:, 3:] = wrap_angles(err_t[:, 3:])
-        h1 = x - self.reference.position
-        h1[:, 3:] = wrap_angles(h1[:, 3:])
+        # task-space errors x_t - x and h1 = x - xr, angles wrapped together
+        errors = np.stack([x_t - x, x - self.reference.position])
+        errors[:, :, 3:] = wrap_angles(errors[:, :, 3:])
+        err_t, h1 = errors[0], errors[1]
         h2 = dx - self.reference.velocity
-        Z = self.basis(t)
+        Z = self.estimator.basis(t)
         v_task = self.kp * err_t - self.kd * dx
         if self.corrective:
-            v_task -= np.einsum("bik,bk->bi", self.weights, Z)
+            v_task -= self.estimator.estimate(Z)
         if self.mapping == "inverse":
-            v = np.linalg.solve(J, v_task[..., None])[..., 0]
+            v = self.kinematics.inverse_map(v_task)
         else:
-            v = np.einsum("bji,bj->bi", J, v_task)
+            v = self.kinematics.transpose_map(v_task)
         # --- updates for the next period ---
         if self.corrective:
-            s = self.P[1, 0] * h1 + self.P[1, 1] * h2  # B^T P h, (B, 6)
-            dW = s[:, :, None] * Z[:, None, :] - self.sigma * self.weights
-            self.weights = self.weights + (self.dt / self.gamma) * dW
+            self.estimator.update(Z, h1, h2)
         self.impedance.step(force)
         dt = self.dt
         x_d_next = x_d + dx_d * dt + 0.5 * self.signal(obs, "ddx_d") * dt * dt

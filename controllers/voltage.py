@@ -67,11 +67,11 @@ class VoltageImpedanceController(ImpedancePolicy):
         x_d = self.signal(obs, "x_d")
         dx_d = self.signal(obs, "dx_d")
         force = self.signal(obs, "f_ext")
-        x, _, J = self.kinematics.measure(self.signal(obs, "q"), self.signal(obs, "dq"))
+        x, _ = self.kinematics.measure(self.signal(obs, "q"), self.signal(obs, "dq"))
         err = x_d - x
         err[:, 3:] = wrap_angles(err[:, 3:])
         task_rate = dx_d + (self.stiffness * err - force) / self.damping
-        joint_rate = np.linalg.solve(J, task_rate[..., None])[..., 0]
+        joint_rate = self.kinematics.inverse_map(task_rate)
         di = (current - self.previous_current) / self.dt
         self.previous_current = current.copy()
         return m.R * current + m.L * di + m.joint_emf_gain * joint_rate

@@ -13,6 +13,8 @@ import sys
 #: module path of each command's implementation (imported lazily: torch and Ray only when needed)
 COMMANDS: dict[str, str] = {
     "demo": "puma_impedance_env.demo",
+    "reproduce": "controllers.reproduce",
+    "robustness": "controllers.robustness",
 }
 
 

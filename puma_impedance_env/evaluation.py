@@ -29,7 +29,7 @@ class Policy(Protocol):
 
 @dataclass
 class EpisodeRecord:
-    """Per-step signals of one episode (after each step), float64."""
+    """Per-step signals of one episode (after each step), float64; force and current are the true values."""
 
     time: np.ndarray
     x: np.ndarray
@@ -78,7 +78,11 @@ def run_episode(env: gym.Env, policy: Policy, seed: int | None = None, max_steps
         n += 1
         for k in keys:
             log[k].append(info[k])
-        force.append(info["f_ext"][0])
+        if "current_true" in info:  # sensor noise on: metrics use the true signals
+            log["current"][-1] = info["current_true"]
+            force.append(info["f_ext_true"][0])
+        else:
+            force.append(info["f_ext"][0])
         actions.append(np.asarray(action, dtype=np.float64))
         rewards.append(reward)
         for k in terms:

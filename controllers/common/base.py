@@ -12,12 +12,15 @@ from puma_impedance_env.env import OBS_INDEX, OBS_SIZE
 
 __all__ = ["ImpedancePolicy", "wrap_angles"]
 
+_TWO_PI = 2.0 * math.pi
 _TIME = OBS_INDEX["time"].start
+_TRUE = np.ones(1, dtype=bool)
+_FALSE = np.zeros(1, dtype=bool)
 
 
 def wrap_angles(x: np.ndarray) -> np.ndarray:
-    """Angles mapped to ``[-pi, pi)`` (rad)."""
-    return (x + math.pi) % (2.0 * math.pi) - math.pi
+    """Angles mapped to ``[-pi, pi]`` (rad): ``x - 2 pi round(x / 2 pi)``."""
+    return x - _TWO_PI * np.round(x / _TWO_PI)
 
 
 class ImpedancePolicy:
@@ -61,7 +64,8 @@ class ImpedancePolicy:
             obs = obs[None, :]
         if obs.ndim != 2 or obs.shape[1] != OBS_SIZE:
             raise ValueError(f"observation must have shape ({OBS_SIZE},) or (B, {OBS_SIZE}), got {np.shape(observation)}")
-        if not np.all(np.isfinite(obs)):
+        flat = obs.ravel()
+        if not math.isfinite(float(flat @ flat)) and not np.all(np.isfinite(obs)):
             raise ValueError("observation contains NaN or inf")
         batch = obs.shape[0]
         if batch != self.batch:
@@ -70,9 +74,11 @@ class ImpedancePolicy:
             starts = np.ones(batch, dtype=bool)
         elif episode_start is not None:
             starts = np.asarray(episode_start, dtype=bool).reshape(batch)
+        elif batch == 1:
+            starts = _TRUE if obs[0, _TIME] == 0.0 else _FALSE
         else:
             starts = obs[:, _TIME] == 0.0
-        if np.any(starts):
+        if starts.any():
             self._reset_rows(obs, starts)
         action = self._act(obs)
         action = action.astype(np.float32)

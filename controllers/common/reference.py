@@ -52,13 +52,14 @@ class SecondOrderReference:
         F[1, 2] = kp
         F[2, 3] = 1.0
         E = expm(F * dt)
-        # xr+ = E00 xr + E01 xr' + E02 w_n + E03 (w_{n+1} - w_n)/dt
-        self._c = {
-            "xx": E[0, 0], "xv": E[0, 1], "xw": E[0, 2] - E[0, 3] / dt, "xw1": E[0, 3] / dt,
-            "vx": E[1, 0], "vv": E[1, 1], "vw": E[1, 2] - E[1, 3] / dt, "vw1": E[1, 3] / dt,
-        }  # fmt: skip
-        self.position: np.ndarray = np.zeros((1, 6))
-        self.velocity: np.ndarray = np.zeros((1, 6))
+        # [xr+, xr'+] = C [xr, xr', w_n, w_{n+1}] with w' = (w_{n+1} - w_n)/dt held
+        self.transition = np.array(
+            [
+                [E[0, 0], E[0, 1], E[0, 2] - E[0, 3] / dt, E[0, 3] / dt],
+                [E[1, 0], E[1, 1], E[1, 2] - E[1, 3] / dt, E[1, 3] / dt],
+            ]
+        )
+        self.resize(1)
 
     def reset(self, position: np.ndarray, velocity: np.ndarray | None = None, index: Any = Ellipsis) -> None:
         """Set the state (rows ``index`` of the batch)."""
@@ -66,13 +67,17 @@ class SecondOrderReference:
         self.velocity[index] = 0.0 if velocity is None else velocity
 
     def resize(self, batch: int) -> None:
-        self.position = np.zeros((batch, 6))
-        self.velocity = np.zeros((batch, 6))
+        """Allocate ``batch`` rows (state zero)."""
+        self._stack = np.zeros((4, batch * 6))
+        self._rows = self._stack.reshape(4, batch, 6)
+        self.position: np.ndarray = self._rows[0]
+        """``xr`` (B, 6), a view updated in place."""
+        self.velocity: np.ndarray = self._rows[1]
+        """``xr'`` (B, 6), a view updated in place."""
 
     def step(self, w_now: np.ndarray, w_next: np.ndarray) -> None:
-        """Advance one period with the input going linearly from ``w_now`` to ``w_next``."""
-        c = self._c
-        x, v = self.position, self.velocity
-        x_new = c["xx"] * x + c["xv"] * v + c["xw"] * w_now + c["xw1"] * w_next
-        v_new = c["vx"] * x + c["vv"] * v + c["vw"] * w_now + c["vw1"] * w_next
-        self.position, self.velocity = x_new, v_new
+        """Advance one period with the input going linearly from ``w_now`` to ``w_next`` (each (B, 6))."""
+        rows = self._rows
+        rows[2] = w_now
+        rows[3] = w_next
+        self._stack[:2] = np.dot(self.transition, self._stack)

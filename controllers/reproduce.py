@@ -1,0 +1,252 @@
+"""``puma-impedance reproduce``: the paper's section-4 scenario with both controllers, figures and metrics.
+
+Runs the 4 s, two-lap scenario with
+
+* ``voltage``: the earlier voltage-based law (9) (the paper's figures 3-4);
+* ``fs``: the Fourier-series controller (figures 5-8);
+* ``fs_no_corrective``: the FS controller without its corrective term (figures 9-10);
+* ``fs_transpose``: the FS controller mapping task commands with ``J^T`` (the paper's
+  eq. (16) read literally), to show why the project maps with ``J^-1``;
+
+and writes into ``--out`` the figures (PNG), ``metrics.md`` and ``metrics.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from .report import format_value, markdown_table, write_json
+
+__all__ = ["RUNS", "run_reproduction", "add_parser"]
+
+#: run name -> (label, controller factory name, overrides)
+RUNS: dict[str, tuple[str, str, dict[str, Any]]] = {
+    "voltage": ("voltage law (9)", "voltage", {}),
+    "fs": ("FS controller", "fs", {}),
+    "fs_no_corrective": ("FS without corrective term", "fs", {"corrective": False}),
+    "fs_transpose": ("FS with J^T mapping", "fs", {"mapping": "transpose"}),
+}
+
+#: rows of the Markdown table: (metric key, label, scale, unit)
+TABLE_ROWS: tuple[tuple[str, str, float, str], ...] = (
+    ("first_contact_time", "first contact", 1.0, "s"),
+    ("peak_force", "peak contact force", 1.0, "N"),
+    ("mean_force", "mean contact force (in contact)", 1.0, "N"),
+    ("rms_error_reference", "RMS \\|x - xr\\|, t > 1 s", 1e3, "mm"),
+    ("max_error_reference", "max \\|x - xr\\|, t > 1 s", 1e3, "mm"),
+    ("rms_error_target", "RMS \\|x - x_t\\|, t > 1 s", 1e3, "mm"),
+    ("max_error_target", "max \\|x - x_t\\|, t > 1 s", 1e3, "mm"),
+    ("rms_error_desired", "RMS \\|x - x_d\\|, t > 1 s", 1e3, "mm"),
+    ("max_error_desired", "max \\|x - x_d\\|, t > 1 s", 1e3, "mm"),
+    ("rms_orientation_error", "RMS orientation error, t > 1 s", 1e3, "mrad"),
+    ("max_voltage", "max \\|v\\| per joint", 1.0, "V"),
+    ("saturation_percent", "time saturated per motor", 1.0, "%"),
+    ("peak_current", "peak \\|Ia\\| per motor", 1.0, "A"),
+    ("dominant_frequency", "dominant voltage frequency per joint, t > 1 s", 1.0, "Hz"),
+    ("mean_voltage_step", "mean \\|u(k+1) - u(k)\\|", 1.0, "V"),
+    ("return", "episode return (default reward)", 1.0, "-"),
+    ("wall_clock", "wall-clock time (env + controller)", 1.0, "s"),
+)
+
+
+def make_controller(kind: str, env: Any, **overrides: Any) -> Any:
+    """``"fs"`` or ``"voltage"`` controller for ``env``."""
+    from . import FourierSeriesImpedanceController, VoltageImpedanceController
+
+    factories: dict[str, Callable[..., Any]] = {
+        "fs": FourierSeriesImpedanceController,
+        "voltage": VoltageImpedanceController,
+    }
+    if kind not in factories:
+        raise ValueError(f"controller must be one of {sorted(factories)}, got {kind!r}")
+    return factories[kind](env, **overrides)
+
+
+def run_reproduction(out: Path, seed: int = 0, runs: dict[str, tuple[str, str, dict[str, Any]]] | None = None) -> dict:
+    """Run the scenario for every entry of ``runs`` and write figures and tables into ``out``."""
+    import gymnasium as gym
+
+    from puma_impedance_env.evaluation import episode_metrics, reference_positions, run_episode
+
+    runs = RUNS if runs is None else runs
+    out.mkdir(parents=True, exist_ok=True)
+    records, metrics = {}, {}
+    for name, (label, kind, overrides) in runs.items():
+        env = gym.make("PumaImpedance-v0")
+        controller = make_controller(kind, env, **overrides)
+        run_episode(env, controller, seed=seed, max_steps=50)  # warm-up (imports, caches) outside the timing
+        t0 = time.perf_counter()
+        record = run_episode(env, controller, seed=seed)
+        record.wall_clock = time.perf_counter() - t0
+        records[name] = record
+        metrics[name] = episode_metrics(record)
+        env.close()
+    reference = {name: reference_positions(rec) for name, rec in records.items()}
+    env = gym.make("PumaImpedance-v0").unwrapped
+    context = {
+        "wall_position": env.wall.position,
+        "wall_stiffness": env.wall.stiffness,
+        "equilibrium_force": env.target_impedance.equilibrium_force(
+            float(env.trajectory.center[0] + env.trajectory.radius), env.wall.position, env.wall.stiffness
+        ),
+        "v_max": env.motor.v_max,
+    }
+    _figures(out, runs, records, reference, context)
+    sensitivity = _gamma_sensitivity(seed)
+    (out / "sensitivity.md").write_text(_sensitivity_table(sensitivity))
+    payload = {"scenario": "PumaImpedance-v0 defaults (paper, section 4)", "seed": seed, "context": context,
+               "runs": {name: {"label": runs[name][0], **m} for name, m in metrics.items()},
+               "gamma_sensitivity": sensitivity}  # fmt: skip
+    write_json(out / "metrics.json", payload)
+    (out / "metrics.md").write_text(_table(runs, metrics, context))
+    return payload
+
+
+#: adaptation gains of the sensitivity table (the paper's is 1e-5)
+GAMMAS: tuple[float, ...] = (1e-4, 1e-5, 1e-6, 1e-7)
+
+
+def _gamma_sensitivity(seed: int) -> list[dict[str, Any]]:
+    """The FS controller with other adaptation gains ``Gamma`` (everything else nominal)."""
+    import gymnasium as gym
+
+    from puma_impedance_env.evaluation import episode_metrics, run_episode
+
+    rows = []
+    for gamma in GAMMAS:
+        env = gym.make("PumaImpedance-v0")
+        m = episode_metrics(run_episode(env, make_controller("fs", env, gamma=gamma), seed=seed))
+        rows.append({"gamma": gamma, **{k: m[k] for k in ("rms_error_reference", "rms_error_target", "mean_voltage_step",
+                                                          "saturation_percent", "termination_reason")}})  # fmt: skip
+    return rows
+
+
+def _sensitivity_table(rows: list[dict[str, Any]]) -> str:
+    header = ["Gamma", "RMS \\|x - xr\\| (mm)", "RMS \\|x - x_t\\| (mm)", "mean \\|u(k+1) - u(k)\\| (V)", "time saturated, worst motor (%)"]
+    body = [
+        [f"{r['gamma']:.0e}", format_value(r["rms_error_reference"], 1e3), format_value(r["rms_error_target"], 1e3),
+         format_value(r["mean_voltage_step"]), format_value(max(r["saturation_percent"]), 1.0, 2)]
+        for r in rows
+    ]  # fmt: skip
+    return "FS controller, adaptation gain Gamma (paper: 1e-5), nominal scenario, t > 1 s.\n\n" + markdown_table(header, body)
+
+
+def _table(runs: dict, metrics: dict, context: dict) -> str:
+    header = ["metric", "unit"] + [runs[name][0] for name in metrics]
+    rows = []
+    for key, label, scale, unit in TABLE_ROWS:
+        digits = 2 if key in ("max_voltage", "saturation_percent", "peak_current", "dominant_frequency") else 3
+        rows.append([label, unit] + [format_value(metrics[name][key], scale, digits) for name in metrics])
+    note = (
+        f"\nImpedance equilibrium force at the deepest desired point: {context['equilibrium_force']:.1f} N "
+        f"(k_e K_R (x_d - x_e) / (K_R + k_e)). xr is the reference model (22) driven by the env's x_t.\n"
+    )
+    return markdown_table(header, rows) + note
+
+
+def _figures(out: Path, runs: dict, records: dict, reference: dict, context: dict) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(records)
+    n = len(names)
+
+    def grid(title: str) -> tuple[Any, np.ndarray]:
+        fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 3.6), squeeze=False)
+        fig.suptitle(title)
+        return fig, axes[0]
+
+    # end-effector path
+    fig, axes = grid("End-effector path in the horizontal plane (z = 0.4 m)")
+    for ax, name in zip(axes, names):
+        r = records[name]
+        ax.plot(r.x_d[:, 0], r.x_d[:, 1], "--", color="0.5", lw=1, label="desired $x_d$")
+        ax.plot(r.x_t[:, 0], r.x_t[:, 1], color="C2", lw=1, label="target $x_t$")
+        ax.plot(r.x[:, 0], r.x[:, 1], color="C3", lw=1, label="end effector $x$")
+        ax.axvline(context["wall_position"], color="k", lw=1)
+        ax.set(title=runs[name][0], xlabel="x (m)", ylabel="y (m)", aspect="equal")
+        ax.legend(fontsize=7, loc="lower left")
+    _save(fig, out / "paths.png")
+
+    fig, axes = grid("Contact force f_ext")
+    for ax, name in zip(axes, names):
+        r = records[name]
+        ax.plot(r.time, r.force, color="C0", lw=1)
+        ax.axhline(context["equilibrium_force"], color="0.5", ls=":", lw=1, label="impedance equilibrium")
+        ax.set(title=runs[name][0], xlabel="t (s)", ylabel="f (N)")
+        ax.legend(fontsize=7)
+    _save(fig, out / "force.png")
+
+    fig, axes = grid("Position error norms (log scale)")
+    for ax, name in zip(axes, names):
+        r = records[name]
+        floor = 1e-7
+        for data, label, color in (
+            (reference[name], "$\\|x - x_r\\|$", "C3"),
+            (r.x_t, "$\\|x - x_t\\|$", "C2"),
+            (r.x_d, "$\\|x - x_d\\|$", "0.5"),
+        ):
+            ax.semilogy(r.time, np.maximum(np.linalg.norm(r.x[:, :3] - data[:, :3], axis=1), floor), color=color, lw=1, label=label)
+        ax.set(title=runs[name][0], xlabel="t (s)", ylabel="error (m)", ylim=(1e-5, 0.2))
+        ax.legend(fontsize=7)
+    _save(fig, out / "errors.png")
+
+    for key, title, unit, fname in (
+        ("voltage", "Applied motor voltages u", "V", "voltages.png"),
+        ("current", "Armature currents Ia", "A", "currents.png"),
+    ):
+        fig, axes = grid(title)
+        for ax, name in zip(axes, names):
+            r = records[name]
+            data = getattr(r, key)
+            for j in range(6):
+                ax.plot(r.time, data[:, j], lw=0.7, label=f"joint {j + 1}")
+            if key == "voltage":
+                for s in (-1, 1):
+                    ax.axhline(s * context["v_max"], color="k", lw=0.6, ls=":")
+            ax.set(title=runs[name][0], xlabel="t (s)", ylabel=f"{key} ({unit})")
+            ax.legend(fontsize=6, ncol=2)
+        _save(fig, out / fname)
+
+    fig, axes = grid("Applied motor voltages, zoom on 1.0-1.1 s")
+    for ax, name in zip(axes, names):
+        r = records[name]
+        window = (r.time >= 1.0) & (r.time <= 1.1)
+        for j in range(6):
+            ax.plot(r.time[window], r.voltage[window, j], lw=0.8, marker=".", ms=2, label=f"joint {j + 1}")
+        ax.set(title=runs[name][0], xlabel="t (s)", ylabel="voltage (V)", ylim=(-65, 65))
+        ax.legend(fontsize=6, ncol=2)
+    _save(fig, out / "voltages_zoom.png")
+
+
+def _save(fig: Any, path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=90, metadata={"Software": None})
+    plt.close(fig)
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("reproduce", help="reproduce the paper's simulation: figures and metrics table")
+    p.add_argument("--out", default="docs/reproduction", help="output directory (default: docs/reproduction)")
+    p.add_argument("--seed", type=int, default=0, help="reset seed (the nominal scenario is deterministic)")
+    p.set_defaults(func=_main)
+
+
+def _main(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    payload = run_reproduction(out, seed=args.seed)
+    print((out / "metrics.md").read_text())
+    for name, m in payload["runs"].items():
+        print(f"{name:>18}: RMS |x - xr| = {1e3 * m['rms_error_reference']:.2f} mm, "
+              f"peak force {m['peak_force']:.1f} N, max saturation {max(m['saturation_percent']):.1f} %")  # fmt: skip
+    print(f"wrote figures and metrics to {out}/")
+    return 0

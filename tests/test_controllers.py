@@ -1,0 +1,230 @@
+"""The paper's controllers as policies: acceptance numbers, building blocks against closed forms, API."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import gymnasium as gym
+
+from controllers import FourierSeriesImpedanceController, VoltageImpedanceController
+from controllers.common import SecondOrderReference, TaskSpaceKinematics, lyapunov_solution
+from controllers.fourier import FourierSeriesEstimator
+from puma_impedance_env.arm import PumaArm
+from puma_impedance_env.evaluation import episode_metrics, run_episode
+
+
+@pytest.fixture(scope="module")
+def fs_metrics():
+    env = gym.make("PumaImpedance-v0")
+    return episode_metrics(run_episode(env, FourierSeriesImpedanceController(env), seed=0))
+
+
+@pytest.fixture(scope="module")
+def voltage_metrics():
+    env = gym.make("PumaImpedance-v0")
+    return episode_metrics(run_episode(env, VoltageImpedanceController(env), seed=0))
+
+
+def test_fs_controller_meets_the_papers_numbers(fs_metrics):
+    m = fs_metrics
+    assert m["steps"] == 4000 and m["termination_reason"] == ""
+    assert 0.26 <= m["first_contact_time"] <= 0.31
+    assert 50.0 <= m["peak_force"] <= 70.0  # paper ~60 N, impedance equilibrium 57.7 N
+    assert m["rms_error_reference"] <= 2.5e-3
+    assert max(m["saturation_percent"]) == 0.0
+    assert max(m["max_voltage"]) < 60.0
+    # smooth: sub-0.1 V changes per period, slow dominant frequencies
+    assert m["mean_voltage_step"] < 0.2
+    assert max(m["dominant_frequency"]) < 5.0
+
+
+def test_voltage_controller_chatters_and_saturates_but_stays_bounded(voltage_metrics):
+    m = voltage_metrics
+    assert m["termination_reason"] == ""
+    assert min(m["saturation_percent"]) > 5.0  # every motor hits the rails
+    assert np.mean(m["saturation_percent"]) > 15.0
+    assert m["mean_voltage_step"] > 2.0  # V per period: rail-to-rail swings
+    assert max(m["dominant_frequency"]) > 10.0
+    assert m["max_error_desired"] < 0.1  # bounded: within 10 cm
+
+
+def test_removing_the_corrective_term_degrades_tracking(fs_metrics):
+    env = gym.make("PumaImpedance-v0")
+    m = episode_metrics(run_episode(env, FourierSeriesImpedanceController(env, corrective=False), seed=0))
+    assert m["rms_error_reference"] > fs_metrics["rms_error_reference"]
+
+
+def test_transpose_mapping_tracks_much_worse(fs_metrics):
+    env = gym.make("PumaImpedance-v0")
+    m = episode_metrics(run_episode(env, FourierSeriesImpedanceController(env, mapping="transpose"), seed=0))
+    assert m["max_error_target"] > 0.02 > fs_metrics["max_error_target"]
+
+
+def test_lyapunov_solution_satisfies_eq_34():
+    for kp, kd, Q in ((8000.0, 80.0, None), (100.0, 5.0, np.array([[2.0, 0.3], [0.3, 1.0]]))):
+        P = lyapunov_solution(kp, kd, Q)
+        A = np.array([[0.0, 1.0], [-kp, -kd]])
+        Qm = np.eye(2) if Q is None else Q
+        np.testing.assert_allclose(A.T @ P + P @ A, -Qm, atol=1e-9 * np.abs(P).max())
+        assert np.all(np.linalg.eigvalsh(P) > 0)
+    P = lyapunov_solution(8000.0, 80.0)
+    assert P[0, 1] == pytest.approx(1 / (2 * 8000.0), rel=1e-10)  # closed form for Q = I
+    assert P[1, 1] == pytest.approx((1 + 2 * P[0, 1]) / (2 * 80.0), rel=1e-10)
+    with pytest.raises(ValueError, match="lyapunov_q"):
+        lyapunov_solution(1.0, 1.0, -np.eye(2))
+
+
+def test_adaptation_law_matches_its_closed_form():
+    """Constant h and sigma > 0: W' = (Z s - sigma W)/gamma gives W = Z s / sigma (1 - exp(-sigma t / gamma))."""
+    P = lyapunov_solution(8000.0, 80.0)
+    gamma, sigma, dt = 1e-2, 0.5, 1e-4
+    est = FourierSeriesEstimator(5, np.pi, gamma, sigma, P, dt)
+    Z = est.basis(np.array([0.3]))
+    h1, h2 = np.full((1, 6), 2e-3), np.full((1, 6), -1e-2)
+    s = P[1, 0] * h1[0, 0] + P[1, 1] * h2[0, 0]
+    n = 2000
+    for _ in range(n):
+        est.update(Z, h1, h2)
+    t = n * dt
+    expected = Z[0] * s / sigma * (1 - np.exp(-sigma * t / gamma))
+    np.testing.assert_allclose(est.weights[0, 2], expected, rtol=2e-3)
+    # discrete law exactly: geometric sum
+    exact = Z[0] * s / sigma * (1 - (1 - dt * sigma / gamma) ** n)
+    np.testing.assert_allclose(est.weights[0, 2], exact, rtol=1e-10)
+
+
+def test_fourier_basis():
+    est = FourierSeriesEstimator(5, 2.0, 1e-5, 0.0, np.eye(2), 1e-3)
+    t = np.array([0.0, 0.4, 1.7])
+    Z = est.basis(t)
+    np.testing.assert_allclose(Z, np.column_stack([np.ones(3), np.cos(2 * t), np.sin(2 * t), np.cos(4 * t), np.sin(4 * t)]), atol=1e-15)
+    np.testing.assert_allclose(est.basis(t[1:2]), Z[1:2], atol=1e-15)
+    assert FourierSeriesEstimator(3, 2.0, 1e-5, 0.0, np.eye(2), 1e-3).basis(t).shape == (3, 3)
+
+
+def test_reference_model_matches_closed_form():
+    """xr'' + Kd xr' + Kp xr = Kp w: unit step from rest, and a ramp (exact under first-order hold)."""
+    kp, kd, dt = 8000.0, 80.0, 1e-3
+    ref = SecondOrderReference(kp, kd, dt)
+    ref.resize(1)
+    ref.reset(np.zeros((1, 6)))
+    n = 200
+    positions = []
+    for _ in range(n):
+        ref.step(np.ones((1, 6)), np.ones((1, 6)))
+        positions.append(ref.position[0, 0])
+    t = dt * np.arange(1, n + 1)
+    wn, zeta = np.sqrt(kp), kd / (2 * np.sqrt(kp))
+    wd = wn * np.sqrt(1 - zeta**2)
+    step = 1 - np.exp(-zeta * wn * t) * (np.cos(wd * t) + zeta * wn / wd * np.sin(wd * t))
+    np.testing.assert_allclose(positions, step, atol=1e-12)
+    # ramp w = 0.5 t
+    ref.reset(np.zeros((1, 6)))
+    for k in range(n):
+        ref.step(np.full((1, 6), 0.5 * k * dt), np.full((1, 6), 0.5 * (k + 1) * dt))
+    sol = solve_ivp(lambda tt, y: [y[1], kp * 0.5 * tt - kd * y[1] - kp * y[0]], (0, n * dt), [0.0, 0.0], rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(ref.position[0, 0], sol.y[0, -1], atol=1e-12)
+    np.testing.assert_allclose(ref.velocity[0, 0], sol.y[1, -1], atol=1e-10)
+
+
+def test_task_space_kinematics_agree_with_the_arm_model():
+    kin = TaskSpaceKinematics()
+    arm = PumaArm()
+    rng = np.random.default_rng(5)
+    q = rng.uniform(-2, 2, (4, 6))
+    dq = rng.normal(size=(4, 6))
+    x, dx = kin.measure(q, dq)
+    J = kin.analytical_jacobian()
+    v = rng.normal(size=(4, 6))
+    for b in range(4):
+        np.testing.assert_allclose(x[b], arm.pose(q[b]), atol=1e-12)
+        np.testing.assert_allclose(J[b], arm.jacobian(q[b]), atol=1e-12)
+        np.testing.assert_allclose(dx[b], arm.jacobian(q[b]) @ dq[b], atol=1e-12)
+    np.testing.assert_allclose(np.einsum("bij,bj->bi", J, kin.inverse_map(v)), v, atol=1e-9)
+    np.testing.assert_allclose(kin.transpose_map(v), np.einsum("bji,bj->bi", J, v), atol=1e-12)
+    kin.measure(q[:1], dq[:1])
+    np.testing.assert_allclose(arm.jacobian(q[0]) @ kin.inverse_map(v[:1])[0], v[0], atol=1e-9)
+
+
+def _actions(controller, env, steps: int, seed: int = 0) -> np.ndarray:
+    obs, _ = env.reset(seed=seed)
+    out = []
+    for _ in range(steps):
+        a, _ = controller.predict(obs)
+        out.append(a)
+        obs, *_ = env.step(a)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("cls", [FourierSeriesImpedanceController, VoltageImpedanceController])
+def test_reset_restores_the_initial_state_exactly(cls):
+    env = gym.make("PumaImpedance-v0")
+    fresh = _actions(cls(env), env, 400)
+    controller = cls(env)
+    _actions(controller, env, 250)
+    controller.reset()
+    np.testing.assert_array_equal(_actions(controller, env, 400), fresh)
+    # an episode start (time 0 observed) also restarts the internal states
+    _actions(controller, env, 123)
+    np.testing.assert_array_equal(_actions(controller, env, 400), fresh)
+
+
+@pytest.mark.parametrize("cls", [FourierSeriesImpedanceController, VoltageImpedanceController])
+def test_batched_observations_match_single_controllers(cls):
+    n, steps = 3, 150
+    envs = [gym.make("PumaImpedance-v0", wall_position=0.5 + 0.02 * k) for k in range(n)]
+    batched = cls(envs[0])
+    singles = [cls(e) for e in envs]
+    obs = [e.reset(seed=k)[0] for k, e in enumerate(envs)]
+    for _ in range(steps):
+        a_batch, _ = batched.predict(np.stack(obs))
+        assert a_batch.shape == (n, 6) and a_batch.dtype == np.float32
+        for k in range(n):
+            a_single, _ = singles[k].predict(obs[k])
+            np.testing.assert_allclose(a_batch[k], a_single, rtol=1e-6, atol=1e-5)
+            obs[k] = envs[k].step(a_single)[0]
+
+
+@pytest.mark.parametrize("cls", [FourierSeriesImpedanceController, VoltageImpedanceController])
+def test_policies_work_through_sb3_evaluate_policy(cls):
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.env_util import make_vec_env
+
+    venv = make_vec_env("PumaImpedance-v0", n_envs=2, seed=0, env_kwargs={"max_episode_steps": 300})
+    controller = cls(venv.envs[0])
+    mean, std = evaluate_policy(controller, venv, n_eval_episodes=2, deterministic=True)
+    assert np.isfinite(mean) and mean < 0
+    env = gym.make("PumaImpedance-v0", max_episode_steps=300)
+    single = cls(env)
+    ref_mean, _ = evaluate_policy(single, env, n_eval_episodes=1)
+    assert mean == pytest.approx(ref_mean, rel=1e-5)
+
+
+def test_controllers_validate_their_parameters():
+    env = gym.make("PumaImpedance-v0")
+    for kwargs, message in (
+        ({"kp": -1.0}, "kp"),
+        ({"gamma": 0.0}, "gamma"),
+        ({"sigma": -1.0}, "sigma"),
+        ({"n_terms": 0}, "n_terms"),
+        ({"mapping": "pinv"}, "mapping"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            FourierSeriesImpedanceController(env, **kwargs)
+    with pytest.raises(ValueError, match="damping"):
+        VoltageImpedanceController(env, damping=0.0)
+    controller = FourierSeriesImpedanceController(env)
+    with pytest.raises(ValueError, match="observation"):
+        controller.predict(np.zeros(10))
+    with pytest.raises(ValueError, match="NaN"):
+        controller.predict(np.full(67, np.nan))
+
+
+def test_controllers_see_only_the_nominal_model():
+    env = gym.make("PumaImpedance-v0", randomization=True)
+    env.reset(seed=0)
+    controller = VoltageImpedanceController(env)
+    assert controller.motor == env.unwrapped.motor
+    assert not np.array_equal(env.unwrapped.plant_parameters.motor.R, controller.motor.R)
