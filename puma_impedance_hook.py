@@ -18,6 +18,8 @@ ENV_ID = "PumaImpedance-v0"
 REGISTRATION = {
     "id": ENV_ID,
     "entry_point": "puma_impedance_env.env:PumaImpedanceEnv",
+    # gym.make_vec(ENV_ID, num_envs=N) builds the batched vector env (one call steps all N)
+    "vector_entry_point": "puma_impedance_env.vector_env:PumaImpedanceVectorEnv",
     "max_episode_steps": 4000,
 }
 

@@ -1,0 +1,32 @@
+"""Residual reinforcement learning on top of the classical controllers (Stable-Baselines3).
+
+* :class:`ResidualWrapper` -- the agent's env: ``base(s) + scale * a`` at 1 kHz, agent at 1 kHz / ``action_repeat``;
+* :class:`ResidualPolicy` -- a trained agent plus its base as one 1 kHz SB3-shaped policy;
+* :class:`AgentObservation` -- the agent's scaled observation;
+* :mod:`agents.policies` -- SB3 policies with a zero-initialized output layer;
+* :mod:`agents.training`, :mod:`agents.evaluation`, :mod:`agents.compare` -- the ``train``,
+  ``evaluate`` and ``compare`` commands.
+
+Attributes load lazily, so importing ``agents`` (e.g. for the command line) stays light.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+__all__ = ["ResidualWrapper", "ResidualPolicy", "ResidualAction", "AgentObservation", "make_base"]
+
+_LAZY = {
+    "ResidualWrapper": "agents.residual",
+    "ResidualPolicy": "agents.residual",
+    "ResidualAction": "agents.residual",
+    "make_base": "agents.residual",
+    "AgentObservation": "agents.observation",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'agents' has no attribute {name!r}")

@@ -1,6 +1,8 @@
 """puma-impedance: an electrically driven PUMA 560 in contact with a stiff wall, as a Gymnasium env.
 
-``gym.make("PumaImpedance-v0")`` builds :class:`~puma_impedance_env.env.PumaImpedanceEnv`.
+``gym.make("PumaImpedance-v0")`` builds :class:`~puma_impedance_env.env.PumaImpedanceEnv`;
+``gym.make_vec("PumaImpedance-v0", num_envs=N)`` the batched
+:class:`~puma_impedance_env.vector_env.PumaImpedanceVectorEnv`.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from .motors import MotorParameters  # noqa: E402
 from .plant import ElectromechanicalPlant, EnergyMeter, PlantParameters  # noqa: E402
 from .randomization import DomainRandomization, SensorNoise  # noqa: E402
 from .task import CircleTrajectory, ImpedanceIntegrator, TargetImpedance  # noqa: E402
+from .vector_env import PumaImpedanceVectorEnv  # noqa: E402
 
 __version__ = "0.1.0"
 
@@ -23,6 +26,7 @@ __all__ = [
     "ENV_ID",
     "register_envs",
     "PumaImpedanceEnv",
+    "PumaImpedanceVectorEnv",
     "OBS_INDEX",
     "OBSERVATION_LAYOUT",
     "RewardWeights",

@@ -13,8 +13,12 @@ import sys
 #: module path of each command's implementation (imported lazily: torch and Ray only when needed)
 COMMANDS: dict[str, str] = {
     "demo": "puma_impedance_env.demo",
+    "bench": "puma_impedance_env.bench",
     "reproduce": "controllers.reproduce",
     "robustness": "controllers.robustness",
+    "train": "agents.cli.train",
+    "evaluate": "agents.cli.evaluate",
+    "compare": "agents.cli.compare",
 }
 
 

@@ -43,19 +43,31 @@ the same scheme written term by term).
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Callable
+from typing import TYPE_CHECKING, Callable, NamedTuple
 
 import numpy as np
 import pinocchio as pin
 
 if TYPE_CHECKING:  # pragma: no cover
+    from .motors import MotorParameters
     from .plant import ElectromechanicalPlant
 
-__all__ = ["ExponentialTrapezoid", "circuit_coefficients", "reference_trajectory"]
+__all__ = [
+    "ExponentialTrapezoid",
+    "PeriodCoefficients",
+    "WORK_SLOTS",
+    "check_period",
+    "circuit_coefficients",
+    "period_coefficients",
+    "reference_trajectory",
+]
 
-# slots of the work vector
-_Q0, _V0, _I0, _U, _F0, _A0, _F1, _A1 = (slice(6 * k, 6 * k + 6) for k in range(8))
-_NWORK = 48
+#: Names of the 6-vectors in the work vector, in order: state ``q0, v0, I0``, held
+#: voltage ``u``, contact torques ``F0, F1`` (``J^T F_ext`` at the start and at the
+#: predicted state) and the accelerations ``a0, a1`` of the two ABA calls.
+WORK_SLOTS: tuple[str, ...] = ("q0", "v0", "i0", "u", "f0", "a0", "f1", "a1")
+_Q0, _V0, _I0, _U, _F0, _A0, _F1, _A1 = (slice(6 * k, 6 * k + 6) for k in range(len(WORK_SLOTS)))
+_NWORK = 6 * len(WORK_SLOTS)
 
 
 def circuit_coefficients(resistance: np.ndarray, inductance: np.ndarray, h: float) -> dict[str, np.ndarray]:
@@ -91,6 +103,94 @@ def circuit_coefficients(resistance: np.ndarray, inductance: np.ndarray, h: floa
     }
 
 
+def check_period(dt: float, substeps: int) -> tuple[float, int, float]:
+    """Validate the control period ``dt`` (s) and the number of sub-steps.
+
+    :returns: ``(dt, substeps, h)`` as float, int and the sub-period ``h = dt / substeps`` (s).
+    :raises ValueError: naming ``control_period`` or ``substeps``.
+    """
+    if not (math.isfinite(dt) and dt > 0):
+        raise ValueError(f"control_period must be finite and > 0 s, got {dt!r}")
+    if int(substeps) != substeps or substeps < 1:
+        raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
+    return float(dt), int(substeps), float(dt) / int(substeps)
+
+
+class PeriodCoefficients(NamedTuple):
+    """The matrices of one integrator (sub-)period, acting on the work vector ``w`` (48,) (see :data:`WORK_SLOTS`).
+
+    Every 6 x 6 block of them is diagonal (the motors are decoupled), which the batched
+    integrator (:mod:`puma_impedance_env.batched`) relies on.
+    """
+
+    T0: np.ndarray
+    """(6, 48): ``tau0 = T0 w``, the predictor's joint torque (N m)."""
+    P: np.ndarray
+    """(12, 48): ``[q1*; v1*] = P w``, the predicted state (rad, rad/s)."""
+    T1: np.ndarray
+    """(6, 48): ``tau1 = T1 w``, the corrector's joint torque (N m)."""
+    Y: np.ndarray
+    """(18, 48): ``[q1; v1; I1] = Y w``, the state at the end of the period."""
+    implicit_armature: np.ndarray
+    """(6,): ``Kt Ke psi / L`` (kg m^2), added to the predictor model's armature (implicit back-EMF)."""
+    circuit: dict[str, np.ndarray]
+    """The exact circuit coefficients of :func:`circuit_coefficients`."""
+
+
+def period_coefficients(motor: "MotorParameters", h: float) -> PeriodCoefficients:
+    """Coefficient matrices of the scheme of the module doc for the motors ``motor`` over a period ``h`` (s).
+
+    :param motor: the six motors (their joint-side gains, friction, ``R`` and ``L`` enter).
+    :param h: (sub-)period over which the voltage is held (s).
+    :returns: the matrices ``T0, P, T1, Y``, the implicit armature and the circuit coefficients.
+    """
+    Kt = motor.joint_torque_gain
+    Ke = motor.joint_emf_gain
+    Bv = motor.reflected_friction
+    invL = 1.0 / motor.L
+    c = circuit_coefficients(motor.R, motor.L, h)
+    eye = np.eye(6)
+
+    def diag(v: np.ndarray) -> np.ndarray:
+        return np.diag(np.asarray(v, dtype=float))
+
+    # tau0 = Kt (alpha I0 + beta (u - Ke v0)/L) - Bv v0 - F0
+    T0 = np.zeros((6, _NWORK))
+    T0[:, _I0] = diag(Kt * c["alpha"])
+    T0[:, _U] = diag(Kt * c["beta"] * invL)
+    T0[:, _V0] = diag(-(Kt * c["beta"] * invL * Ke + Bv))
+    T0[:, _F0] = -eye
+    # predictor [q1*; v1*]
+    P = np.zeros((12, _NWORK))
+    P[:6, _Q0] = eye
+    P[:6, _V0] = h * eye
+    P[:6, _A0] = 0.5 * h * h * eye
+    P[6:, _V0] = eye
+    P[6:, _A0] = h * eye
+    # tau1 = Kt (Ib0 - Ke psi a0 / L) - Bv (v0 + h a0) - F1
+    T1 = T0.copy()
+    T1[:, _F0] = 0.0
+    T1[:, _F1] = -eye
+    T1[:, _A0] = diag(-(Kt * Ke * c["psi"] * invL + Bv * h))
+    # final state [q1; v1; I1]
+    Y = np.zeros((18, _NWORK))
+    Y[:6, _Q0] = eye
+    Y[:6, _V0] = h * eye
+    Y[:6, _A0] = 0.25 * h * h * eye
+    Y[:6, _A1] = 0.25 * h * h * eye
+    Y[6:12, _V0] = eye
+    Y[6:12, _A0] = 0.5 * h * eye
+    Y[6:12, _A1] = 0.5 * h * eye
+    Y[12:, _I0] = diag(c["E"])
+    Y[12:, _U] = diag(c["c1"] * invL)
+    Y[12:, _V0] = diag(-c["c1"] * invL * Ke)
+    ramp = -Ke * c["g"] * invL / h  # times (v1 - v0) = h (a0 + a1) / 2
+    Y[12:, _A0] = diag(0.5 * h * ramp)
+    Y[12:, _A1] = diag(0.5 * h * ramp)
+    # predictor model: armature + Kt Ke psi / L (implicit back-EMF)
+    return PeriodCoefficients(T0, P, T1, Y, Kt * Ke * c["psi"] * invL, c)
+
+
 class ExponentialTrapezoid:
     """The integrator of the module doc, bound to one plant.
 
@@ -100,14 +200,8 @@ class ExponentialTrapezoid:
     """
 
     def __init__(self, plant: "ElectromechanicalPlant", dt: float, substeps: int = 1) -> None:
-        if not (math.isfinite(dt) and dt > 0):
-            raise ValueError(f"control_period must be finite and > 0 s, got {dt!r}")
-        if int(substeps) != substeps or substeps < 1:
-            raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
         self.plant = plant
-        self.dt = float(dt)
-        self.substeps = int(substeps)
-        self.h = self.dt / self.substeps
+        self.dt, self.substeps, self.h = check_period(dt, substeps)
         self.work = np.zeros(_NWORK)
         self._q1p = np.zeros(12)
         self._tau = np.zeros(6)
@@ -117,56 +211,10 @@ class ExponentialTrapezoid:
 
     def configure(self) -> None:
         """(Re)compute the coefficient matrices from the plant's current parameters."""
-        p = self.plant
-        h = self.h
-        motor = p.parameters.motor
-        Kt = motor.joint_torque_gain
-        Ke = motor.joint_emf_gain
-        Bv = motor.reflected_friction
-        invL = 1.0 / motor.L
-        c = circuit_coefficients(motor.R, motor.L, h)
-        self.coefficients = c
-        eye = np.eye(6)
-
-        def diag(v: np.ndarray) -> np.ndarray:
-            return np.diag(np.asarray(v, dtype=float))
-
-        # tau0 = Kt (alpha I0 + beta (u - Ke v0)/L) - Bv v0 - F0
-        T0 = np.zeros((6, _NWORK))
-        T0[:, _I0] = diag(Kt * c["alpha"])
-        T0[:, _U] = diag(Kt * c["beta"] * invL)
-        T0[:, _V0] = diag(-(Kt * c["beta"] * invL * Ke + Bv))
-        T0[:, _F0] = -eye
-        # predictor [q1*; v1*]
-        P = np.zeros((12, _NWORK))
-        P[:6, _Q0] = eye
-        P[:6, _V0] = h * eye
-        P[:6, _A0] = 0.5 * h * h * eye
-        P[6:, _V0] = eye
-        P[6:, _A0] = h * eye
-        # tau1 = Kt (Ib0 - Ke psi a0 / L) - Bv (v0 + h a0) - F1
-        T1 = T0.copy()
-        T1[:, _F0] = 0.0
-        T1[:, _F1] = -eye
-        T1[:, _A0] = diag(-(Kt * Ke * c["psi"] * invL + Bv * h))
-        # final state [q1; v1; I1]
-        Y = np.zeros((18, _NWORK))
-        Y[:6, _Q0] = eye
-        Y[:6, _V0] = h * eye
-        Y[:6, _A0] = 0.25 * h * h * eye
-        Y[:6, _A1] = 0.25 * h * h * eye
-        Y[6:12, _V0] = eye
-        Y[6:12, _A0] = 0.5 * h * eye
-        Y[6:12, _A1] = 0.5 * h * eye
-        Y[12:, _I0] = diag(c["E"])
-        Y[12:, _U] = diag(c["c1"] * invL)
-        Y[12:, _V0] = diag(-c["c1"] * invL * Ke)
-        ramp = -Ke * c["g"] * invL / h  # times (v1 - v0) = h (a0 + a1) / 2
-        Y[12:, _A0] = diag(0.5 * h * ramp)
-        Y[12:, _A1] = diag(0.5 * h * ramp)
-        self._T0, self._P, self._T1, self._Y = T0, P, T1, Y
-        # predictor model: armature + Kt Ke psi / L (implicit back-EMF)
-        self.implicit_armature = Kt * Ke * c["psi"] * invL
+        c = period_coefficients(self.plant.parameters.motor, self.h)
+        self.coefficients = c.circuit
+        self._T0, self._P, self._T1, self._Y = c.T0, c.P, c.T1, c.Y
+        self.implicit_armature = c.implicit_armature
 
     def step(self, u: np.ndarray) -> None:
         """Advance the plant by one control period with the held (saturated) voltage ``u`` (V)."""

@@ -23,7 +23,7 @@ from .contact import WallParameters
 from .integration import ExponentialTrapezoid, circuit_coefficients
 from .motors import MotorParameters
 
-__all__ = ["PlantParameters", "ElectromechanicalPlant", "EnergyMeter"]
+__all__ = ["PlantParameters", "ElectromechanicalPlant", "EnergyMeter", "configure_models"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -55,6 +55,31 @@ class PlantParameters:
             "wall": {"position": self.wall.position, "stiffness": self.wall.stiffness, "damping": self.wall.damping},
             "link_mass_scale": self.link_mass_scale.tolist(),
         }
+
+
+def configure_models(
+    model: pin.Model,
+    model_implicit: pin.Model,
+    nominal_inertias: list[pin.Inertia],
+    parameters: PlantParameters,
+    implicit_armature: np.ndarray,
+) -> None:
+    """Write the link inertias and rotor armatures of ``parameters`` into the plant's two Pinocchio models.
+
+    :param model: the model of the corrector ABA and of the kinematics (armature ``Jm / r^2``).
+    :param model_implicit: the predictor's model (armature ``Jm / r^2`` plus the implicit back-EMF term).
+    :param nominal_inertias: the unscaled inertias, indexed by joint (index 0, the universe, unused).
+    :param parameters: link mass scales and motors to apply.
+    :param implicit_armature: ``Kt Ke psi / L`` (kg m^2) of the integrator (:func:`~.integration.period_coefficients`).
+    """
+    for i in range(1, model.njoints):
+        s = float(parameters.link_mass_scale[i - 1])
+        base = nominal_inertias[i]
+        scaled = pin.Inertia(s * base.mass, base.lever.copy(), s * base.inertia)
+        model.inertias[i] = scaled
+        model_implicit.inertias[i] = scaled
+    model.armature = parameters.motor.reflected_inertia.copy()
+    model_implicit.armature = parameters.motor.reflected_inertia + implicit_armature
 
 
 class ElectromechanicalPlant:
@@ -100,18 +125,11 @@ class ElectromechanicalPlant:
         self.parameters = parameters
         motor = parameters.motor
         self.wall = parameters.wall
-        for i in range(1, self.model.njoints):
-            s = float(parameters.link_mass_scale[i - 1])
-            base = self._nominal_inertias[i]
-            scaled = pin.Inertia(s * base.mass, base.lever.copy(), s * base.inertia)
-            self.model.inertias[i] = scaled
-            self.model_implicit.inertias[i] = scaled
-        self.model.armature = motor.reflected_inertia.copy()
         self._Kt = motor.joint_torque_gain
         self._Ke = motor.joint_emf_gain
         self._Bv = motor.reflected_friction
         self.integrator.configure()
-        self.model_implicit.armature = motor.reflected_inertia + self.integrator.implicit_armature
+        configure_models(self.model, self.model_implicit, self._nominal_inertias, parameters, self.integrator.implicit_armature)
 
     # --- kinematics and contact -----------------------------------------------------
     def _bind_tip_view(self) -> None:

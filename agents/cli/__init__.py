@@ -1,0 +1,1 @@
+"""``puma-impedance`` sub-commands of the residual-RL package (light imports: SB3, torch and Ray load on use)."""

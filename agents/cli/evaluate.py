@@ -1,0 +1,46 @@
+"""``puma-impedance evaluate``: reproduction-table metrics of a policy on held-out seeds, with 95 % CIs."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "evaluate",
+        help="evaluate a classical controller or a trained agent (metrics with 95 %% CI)",
+        description="Run --episodes episodes on held-out seeds (episode j: seed 1,000,000 + SEED + j) on the nominal "
+        "env and, with --randomize, also under domain randomization and sensor noise; report the reproduction "
+        "table's metrics and the return as mean ± 95 %% CI over episodes (JSON and Markdown).",
+    )
+    p.add_argument("--policy", required=True, help="'fs', 'voltage' or the path of a model .zip from train")
+    p.add_argument("--base", choices=("fs", "voltage", "none"), default=None,
+                   help="for a model: replace the base recorded in its run.json")
+    p.add_argument("--algo", choices=("sac", "td3", "ppo"), default=None,
+                   help="algorithm of a model without run.json (e.g. trained by rl_zoo3; base default fs)")
+    p.add_argument("--episodes", type=int, default=10)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--randomize", action="store_true", help="also evaluate under domain randomization")
+    p.add_argument("--only-randomized", action="store_true", help="evaluate under domain randomization only")
+    p.add_argument("--out", type=Path, default=None, help="folder for evaluation.json and evaluation.md")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    from agents.evaluation import evaluate_to_files
+
+    torch.set_num_threads(1)
+    if args.only_randomized:
+        conditions = ["randomized"]
+    else:
+        conditions = ["nominal", "randomized"] if args.randomize else ["nominal"]
+    _, markdown = evaluate_to_files(
+        args.policy, args.episodes, args.seed, conditions, args.out, args.base, args.algo
+    )
+    print(markdown)
+    if args.out is not None:
+        print(f"wrote {args.out / 'evaluation.json'} and {args.out / 'evaluation.md'}")
+    return 0

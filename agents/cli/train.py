@@ -1,0 +1,74 @@
+"""``puma-impedance train``: train a residual (or pure RL) agent with Stable-Baselines3."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ._common import parse_overrides
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "train",
+        help="train a residual RL agent on top of a classical controller (SB3)",
+        description="Train SAC, TD3 or PPO on the residual interface agents.ResidualWrapper: executed voltage = "
+        "base(s) + scale * a, a in [-1, 1]^6 held for --action-repeat env steps. Hyperparameters come from the "
+        "RL Zoo file agents/hyperparams/<algo>.yml (or --hyperparams). Writes model.zip, run.json, checkpoints/, "
+        "best/, eval/evaluations.npz (learning curve), monitor/ and, with --tensorboard, tb/ under --out.",
+    )
+    p.add_argument("--algo", choices=("sac", "td3", "ppo"), default="sac")
+    p.add_argument("--base", choices=("fs", "voltage", "none"), default="fs", help="base controller (none: pure RL)")
+    p.add_argument("--timesteps", type=int, default=None, help="agent steps (default: the file's n_timesteps)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, required=True, help="run directory")
+    p.add_argument("--n-envs", type=int, default=None, help="parallel training envs (default: the file's n_envs)")
+    p.add_argument("--vec-env", choices=("dummy", "subproc"), default="dummy", help="vector env with --n-envs > 1")
+    p.add_argument("--randomize", action="store_true", help="train under domain randomization and sensor noise")
+    p.add_argument("--scale", type=float, default=None, help="residual authority in volts")
+    p.add_argument("--action-repeat", type=int, default=None, help="env steps per agent step (default 10: 100 Hz)")
+    p.add_argument("--hyperparams", type=Path, default=None, help="RL Zoo YAML file (default agents/hyperparams/<algo>.yml)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a hyperparameter (YAML value), e.g. --set learning_rate=1e-3; repeatable")
+    p.add_argument("--eval-freq", type=int, default=2000, help="agent steps between evaluations")
+    p.add_argument("--eval-episodes", type=int, default=5, help="episodes per evaluation under --randomize")
+    p.add_argument("--checkpoint-freq", type=int, default=10000, help="agent steps between checkpoints (0: none)")
+    p.add_argument("--tensorboard", action="store_true", help="log to OUT/tb")
+    p.add_argument("--no-progress-bar", action="store_true")
+    p.add_argument("--torch-threads", type=int, default=1)
+    p.add_argument("--verbose", type=int, default=0)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from agents.training import TrainConfig, train
+
+    config = TrainConfig(
+        out=args.out,
+        algo=args.algo,
+        base=args.base,
+        timesteps=args.timesteps,
+        seed=args.seed,
+        n_envs=args.n_envs,
+        vec_env=args.vec_env,
+        randomize=args.randomize,
+        scale=args.scale,
+        action_repeat=args.action_repeat,
+        hyperparams=args.hyperparams,
+        overrides=parse_overrides(args.overrides),
+        eval_freq=args.eval_freq,
+        eval_episodes=args.eval_episodes,
+        checkpoint_freq=args.checkpoint_freq,
+        tensorboard=args.tensorboard,
+        progress_bar=not args.no_progress_bar,
+        torch_threads=args.torch_threads,
+        verbose=args.verbose,
+    )
+    result = train(config)
+    info = result.info
+    print(f"trained {info.algo} on base {info.base}: {info.timesteps} agent steps in {info.wall_clock:.1f} s "
+          f"({info.timesteps / max(info.wall_clock, 1e-9):.0f} steps/s)")
+    print("evaluation returns (agent step: return): "
+          + ", ".join(f"{int(t)}: {r:.1f}" for t, r in zip(result.eval_timesteps, result.eval_returns)))
+    print(f"wrote {result.model_path}")
+    return 0

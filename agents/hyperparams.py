@@ -1,0 +1,170 @@
+"""Hyperparameters in the RL Zoo format (``agents/hyperparams/<algo>.yml``, keyed by env id).
+
+The same files drive ``puma-impedance train`` and ``python -m rl_zoo3.train``.  This
+module reads the subset of the RL Zoo keys the project uses: ``n_timesteps``,
+``policy`` (an SB3 alias or a dotted class path), ``n_envs``, ``env_wrapper`` (the
+residual wrapper and its keyword arguments), ``monitor_kwargs``, ``policy_kwargs``
+(a Python ``dict(...)`` string, as in the Zoo), ``noise_type``/``noise_std`` (action
+noise of off-policy algorithms), learning rates given as numbers or ``lin_<value>``;
+every other key is passed to the algorithm's constructor.  Keys this loader cannot
+honour (``normalize``, ``frame_stack``, ``callback``, ...) raise ``ValueError``.
+"""
+
+from __future__ import annotations
+
+import ast
+import importlib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import yaml
+
+from puma_impedance_env.registration import ENV_ID
+
+__all__ = ["ALGORITHMS", "HYPERPARAMS_DIR", "ZooHyperparams", "load_hyperparams", "import_by_name"]
+
+#: algorithms supported by ``puma-impedance train``.
+ALGORITHMS: tuple[str, ...] = ("sac", "td3", "ppo")
+#: folder of the shipped hyperparameter files.
+HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
+_WRAPPER = "agents.ResidualWrapper"
+_UNSUPPORTED = ("normalize", "frame_stack", "callback", "vec_env_wrapper", "env_kwargs", "replay_buffer_class")
+
+
+def import_by_name(name: str) -> Any:
+    """The object ``module.attr`` named by a dotted path."""
+    module, _, attr = name.rpartition(".")
+    if not module:
+        raise ValueError(f"expected a dotted path module.Name, got {name!r}")
+    return getattr(importlib.import_module(module), attr)
+
+
+def _literal_call(text: str, what: str) -> Any:
+    """Evaluate a ``dict(...)``/literal string of the Zoo format without ``eval`` (dicts, lists, numbers, strings)."""
+
+    def convert(node: ast.AST) -> Any:
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "dict" and not node.args:
+            return {kw.arg: convert(kw.value) for kw in node.keywords}
+        if isinstance(node, ast.Dict):
+            return {convert(k): convert(v) for k, v in zip(node.keys, node.values)}
+        if isinstance(node, (ast.List, ast.Tuple)):
+            items = [convert(e) for e in node.elts]
+            return items if isinstance(node, ast.List) else tuple(items)
+        if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub):
+            return -convert(node.operand)
+        if isinstance(node, ast.Constant):
+            return node.value
+        raise ValueError(f"{what}: only dict(...), lists, tuples and literals are supported, got {ast.dump(node)}")
+
+    try:
+        tree = ast.parse(text, mode="eval")
+    except SyntaxError as exc:
+        raise ValueError(f"{what}: not a Python expression: {text!r}") from exc
+    return convert(tree.body)
+
+
+def _schedule(value: Any, name: str) -> float | Callable[[float], float]:
+    if isinstance(value, str):
+        if value.startswith("lin_"):
+            start = float(value[4:])
+            return lambda progress_remaining: progress_remaining * start
+        raise ValueError(f"{name} must be a number or 'lin_<value>', got {value!r}")
+    return float(value)
+
+
+@dataclass
+class ZooHyperparams:
+    """One algorithm's hyperparameters for one env, parsed from an RL Zoo file.
+
+    :param algo: ``"sac"``, ``"td3"`` or ``"ppo"``.
+    :param n_timesteps: default training budget (agent steps).
+    :param policy: SB3 policy alias or class.
+    :param n_envs: number of training envs.
+    :param wrapper_kwargs: keyword arguments of :class:`~agents.residual.ResidualWrapper`.
+    :param monitor_kwargs: keyword arguments of SB3's ``Monitor``.
+    :param algo_kwargs: everything else, for the algorithm's constructor (``policy_kwargs`` parsed).
+    """
+
+    algo: str
+    n_timesteps: int
+    policy: Any
+    n_envs: int = 1
+    wrapper_kwargs: dict[str, Any] = field(default_factory=dict)
+    monitor_kwargs: dict[str, Any] = field(default_factory=dict)
+    algo_kwargs: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def from_dict(cls, algo: str, raw: dict[str, Any]) -> "ZooHyperparams":
+        """Parse one env's entry.
+
+        :param algo: the algorithm the entry is for.
+        :param raw: the entry (a YAML mapping).
+        """
+        if algo not in ALGORITHMS:
+            raise ValueError(f"algo must be one of {ALGORITHMS}, got {algo!r}")
+        params = dict(raw)
+        bad = [k for k in _UNSUPPORTED if k in params]
+        if bad:
+            raise ValueError(f"hyperparameter key(s) {bad} are not supported by puma-impedance train")
+        if "n_timesteps" not in params or "policy" not in params:
+            raise ValueError("hyperparameters must give n_timesteps and policy")
+        n_timesteps = int(float(params.pop("n_timesteps")))
+        policy = params.pop("policy")
+        if isinstance(policy, str) and "." in policy:
+            policy = import_by_name(policy)
+        n_envs = int(params.pop("n_envs", 1))
+        wrapper_kwargs = cls._wrapper_kwargs(params.pop("env_wrapper", None))
+        monitor = params.pop("monitor_kwargs", {})
+        monitor_kwargs = _literal_call(monitor, "monitor_kwargs") if isinstance(monitor, str) else dict(monitor)
+        if "policy_kwargs" in params and isinstance(params["policy_kwargs"], str):
+            params["policy_kwargs"] = _literal_call(params["policy_kwargs"], "policy_kwargs")
+        for key in ("learning_rate", "clip_range"):
+            if key in params:
+                params[key] = _schedule(params[key], key)
+        noise_type = params.pop("noise_type", None)
+        noise_std = params.pop("noise_std", None)
+        if noise_type is not None:
+            params["action_noise"] = cls._action_noise(noise_type, noise_std)
+        return cls(algo, n_timesteps, policy, n_envs, wrapper_kwargs, monitor_kwargs, params)
+
+    @staticmethod
+    def _wrapper_kwargs(value: Any) -> dict[str, Any]:
+        if value is None:
+            return {}
+        items = value if isinstance(value, list) else [value]
+        for item in items:
+            name, kwargs = (next(iter(item.items())) if isinstance(item, dict) else (item, {}))
+            if name == _WRAPPER:
+                return dict(kwargs or {})
+        raise ValueError(f"env_wrapper must include {_WRAPPER}, got {value!r}")
+
+    @staticmethod
+    def _action_noise(noise_type: str, noise_std: Any) -> Any:
+        import numpy as np
+        from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
+
+        std = float(0.1 if noise_std is None else noise_std)
+        classes = {"normal": NormalActionNoise, "ornstein-uhlenbeck": OrnsteinUhlenbeckActionNoise}
+        if noise_type not in classes:
+            raise ValueError(f"noise_type must be one of {sorted(classes)}, got {noise_type!r}")
+        return classes[noise_type](mean=np.zeros(6), sigma=std * np.ones(6))
+
+
+def load_hyperparams(algo: str, path: str | Path | None = None, env_id: str = ENV_ID) -> ZooHyperparams:
+    """Read an algorithm's hyperparameters.
+
+    :param algo: ``"sac"``, ``"td3"`` or ``"ppo"``.
+    :param path: an RL Zoo YAML file; default ``agents/hyperparams/<algo>.yml``.
+    :param env_id: the key to read in the file.
+    """
+    if algo not in ALGORITHMS:
+        raise ValueError(f"algo must be one of {ALGORITHMS}, got {algo!r}")
+    file = Path(path) if path is not None else HYPERPARAMS_DIR / f"{algo}.yml"
+    if not file.is_file():
+        raise ValueError(f"hyperparameter file not found: {file}")
+    with open(file) as fh:
+        data = yaml.safe_load(fh) or {}
+    if env_id not in data:
+        raise ValueError(f"{file} has no entry for {env_id!r} (keys: {sorted(data)})")
+    return ZooHyperparams.from_dict(algo, data[env_id])

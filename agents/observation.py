@@ -1,0 +1,119 @@
+"""The residual agent's observation: a scaled float32 vector built from the env's observation.
+
+The env's raw 67-vector mixes metres, radians, newtons and amperes, absolute poses
+that barely change over the task and signals that span four orders of magnitude.
+A small MLP learns much better from errors and rates divided by their typical
+magnitude on this task (so most entries live in about ``[-1, 1]``), plus the base
+controller's own command and the task's phase.  Every block is divided by the scale
+in :data:`AGENT_OBSERVATION_SCALES` and the result is clipped to
+``[-OBSERVATION_CLIP, OBSERVATION_CLIP]``.
+
+| Block | Size | Signal | Scale |
+|---|---|---|---|
+| ``position_error`` | 3 | ``p_t - p`` (target impedance minus end effector) | 0.01 m |
+| ``orientation_error`` | 3 | ``wrap(phi_t - phi)`` | 0.01 rad |
+| ``position_error_rate`` | 3 | ``p_t' - p'`` | 0.1 m/s |
+| ``orientation_error_rate`` | 3 | ``phi_t' - phi'`` | 1 rad/s |
+| ``velocity`` | 3 | end-effector velocity ``p'`` | 1 m/s |
+| ``joint_velocity`` | 6 | ``q'`` | 5 rad/s |
+| ``force`` | 1 | measured contact force ``f`` | 50 N |
+| ``current`` | 6 | measured armature currents | 10 A |
+| ``base_voltage`` | 6 | the base controller's command on this observation (0 without a base) | ``v_max`` |
+| ``previous_action`` | 6 | the agent's previous action (0 after a reset) | 1 |
+| ``phase`` | 2 | ``sin, cos`` of ``2 pi t / T`` (``T`` the circle's period) | 1 |
+"""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from controllers.common import wrap_angles
+from puma_impedance_env.env import _layout_index
+
+__all__ = ["AgentObservation", "AGENT_OBSERVATION_LAYOUT", "AGENT_OBSERVATION_SCALES", "OBSERVATION_CLIP"]
+
+#: block name -> size, in order.
+AGENT_OBSERVATION_LAYOUT: tuple[tuple[str, int], ...] = (
+    ("position_error", 3),
+    ("orientation_error", 3),
+    ("position_error_rate", 3),
+    ("orientation_error_rate", 3),
+    ("velocity", 3),
+    ("joint_velocity", 6),
+    ("force", 1),
+    ("current", 6),
+    ("base_voltage", 6),
+    ("previous_action", 6),
+    ("phase", 2),
+)
+
+#: block name -> the typical magnitude each block is divided by (SI units; ``base_voltage`` uses ``v_max``).
+AGENT_OBSERVATION_SCALES: dict[str, float] = {
+    "position_error": 0.01,
+    "orientation_error": 0.01,
+    "position_error_rate": 0.1,
+    "orientation_error_rate": 1.0,
+    "velocity": 1.0,
+    "joint_velocity": 5.0,
+    "force": 50.0,
+    "current": 10.0,
+    "previous_action": 1.0,
+    "phase": 1.0,
+}
+
+#: bound of every entry after scaling.
+OBSERVATION_CLIP = 10.0
+
+
+class AgentObservation:
+    """Builds the agent's observation (see the module docstring) from the env's observation.
+
+    :param env: the env (or a wrapper of it): observation layout, ``v_max`` and the task's period.
+    """
+
+    def __init__(self, env: gym.Env) -> None:
+        unwrapped = env.unwrapped
+        self.env_index: dict[str, slice] = dict(unwrapped.obs_index)
+        self.v_max = float(unwrapped.motor.v_max)
+        self.angular_frequency = 2.0 * math.pi / float(unwrapped.trajectory.period)
+        self.index: dict[str, slice] = _layout_index(AGENT_OBSERVATION_LAYOUT)
+        self.size = sum(size for _, size in AGENT_OBSERVATION_LAYOUT)
+        self.space = spaces.Box(-OBSERVATION_CLIP, OBSERVATION_CLIP, shape=(self.size,), dtype=np.float32)
+        scales = dict(AGENT_OBSERVATION_SCALES, base_voltage=self.v_max)
+        self._inverse_scale = np.concatenate(
+            [np.full(size, 1.0 / scales[name]) for name, size in AGENT_OBSERVATION_LAYOUT]
+        )
+
+    def build(self, observation: np.ndarray, base_voltage: np.ndarray, previous_action: np.ndarray) -> np.ndarray:
+        """The agent's observation, float32 ``(size,)``.
+
+        :param observation: the env's observation (67,).
+        :param base_voltage: the base controller's command on it (6,) volts (zeros without a base).
+        :param previous_action: the agent's previous action (6,) in ``[-1, 1]``.
+        """
+        obs = np.asarray(observation, dtype=np.float64)
+        i = self.env_index
+        x, dx, x_t, dx_t = obs[i["x"]], obs[i["dx"]], obs[i["x_t"]], obs[i["dx_t"]]
+        error = x_t - x
+        error[3:] = wrap_angles(error[3:])
+        rate = dx_t - dx
+        phase = self.angular_frequency * float(obs[i["time"]][0])
+        raw = np.concatenate(
+            [
+                error,
+                rate,
+                dx[:3],
+                obs[i["dq"]],
+                obs[i["f_ext"]][:1],
+                obs[i["current"]],
+                np.asarray(base_voltage, dtype=np.float64),
+                np.asarray(previous_action, dtype=np.float64),
+                (math.sin(phase), math.cos(phase)),
+            ]
+        )
+        scaled = raw * self._inverse_scale
+        return np.clip(scaled, -OBSERVATION_CLIP, OBSERVATION_CLIP).astype(np.float32)

@@ -1,0 +1,555 @@
+"""N copies of the electrically driven arm advanced together: the plant of the vector env.
+
+Same model and same scheme as :class:`~.plant.ElectromechanicalPlant` with
+:class:`~.integration.ExponentialTrapezoid` (read that module's doc), evaluated over a
+batch with NumPy and Pinocchio's batched ABA:
+
+* **integrator coefficients**: the very matrices of :func:`~.integration.period_coefficients`
+  are built for every env.  All their 6 x 6 blocks are diagonal, so each product
+  ``T w`` is applied as a short list of elementwise terms ``c (N, 6) * w_slot (N, 6)``
+  (:class:`BlockDiagonalProduct`); per-env coefficients cost nothing extra.  The work
+  vector is stored slot-major, ``(8, N, 6)``, so every slot is a contiguous array.
+* **dynamics**: the two ABA calls per (sub-)period go to ``pin.abaInParallel`` over
+  the whole batch when all envs share their Pinocchio models (no randomized link
+  masses or motors).  Pinocchio's ``ModelPool`` holds one model per *thread*, not per
+  env, so envs with different models are advanced by a loop of per-env calls instead
+  (one pool of size 1 per env, in place on preallocated rows).
+* **kinematics**: Pinocchio 4.1 has no batched kinematics, so the tip placement, the
+  joint axes and the tip Jacobian are evaluated over the batch in NumPy
+  (:class:`BatchedKinematics`) from the model's joint placements: per joint one
+  matrix product of homogeneous transforms and one complex multiplication for the
+  joint rotation.  The result equals Pinocchio's to rounding (about 1e-16 relative).
+
+Shapes: ``N`` envs, arrays indexed ``[env, joint]`` unless stated.  SI units.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Sequence
+
+import numpy as np
+import pinocchio as pin
+
+from .integration import WORK_SLOTS, PeriodCoefficients, check_period, period_coefficients
+from .plant import PlantParameters, configure_models
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .arm import PumaArm
+    from .motors import MotorParameters
+    from .plant import EnergyMeter
+
+__all__ = ["BatchedKinematics", "BlockDiagonalProduct", "BatchedExponentialTrapezoid", "BatchedPlant"]
+
+_NSLOT = len(WORK_SLOTS)
+_SLOT = {name: k for k, name in enumerate(WORK_SLOTS)}
+assert WORK_SLOTS[:3] == ("q0", "v0", "i0")  # the state [q, q', Ia] is the first three slots
+_SWAP01 = np.array([1, 0, 2, 3])
+
+
+def _homogeneous(placement: pin.SE3) -> np.ndarray:
+    """``S H S`` with ``H`` the 4 x 4 matrix of ``placement`` and ``S`` the swap of columns 0 and 1.
+
+    :class:`BatchedKinematics` stores a placement ``T`` (3 x 4) as ``T S``; then
+    ``(T H) S = (T S) (S H S)``.
+    """
+    H = np.eye(4)
+    H[:3, :3] = placement.rotation
+    H[:3, 3] = placement.translation
+    return H[np.ix_(_SWAP01, _SWAP01)].copy()
+
+
+class BatchedKinematics:
+    """World placements of the joints and the tip Jacobian for N configurations of a serial revolute arm.
+
+    Every joint must be a revolute joint about its local z axis (``JointModelRZ``,
+    as in the PUMA model) and each joint's parent the previous one.  Joint ``j``'s
+    world placement is ``T_j = T_{j-1} H_j Rz(q_j)`` with ``H_j`` its fixed placement;
+    the rotation by ``q_j`` acts on the first two columns only, which are stored as
+    one complex number per row, ``(c1 + i c0)``, so it is one complex multiplication
+    by ``cos q_j + i sin q_j``.
+
+    :param model: the Pinocchio model (only its joint placements are read).
+    :param tip_placement: placement of the tip frame in the last joint's frame.
+    :param batch: number of configurations ``N``.
+    """
+
+    def __init__(self, model: pin.Model, tip_placement: pin.SE3, batch: int) -> None:
+        nj = model.njoints - 1
+        for j in range(1, nj + 1):
+            kind = model.joints[j].shortname()
+            if kind != "JointModelRZ" or model.parents[j] != j - 1:
+                raise ValueError(
+                    f"batched kinematics needs a serial chain of revolute-z joints; joint {j} is {kind} "
+                    f"with parent {model.parents[j]}"
+                )
+        self.batch = int(batch)
+        self.njoints = nj
+        self._H = [_homogeneous(model.jointPlacements[j]) for j in range(1, nj + 1)]
+        first = model.jointPlacements[1]
+        # the first joint hangs from the base: T_1 S = H_1 S (rows not swapped)
+        self._T1 = np.column_stack([first.rotation, first.translation])[:, _SWAP01].copy()
+        # T[j, n] is [R c1, R c0, R c2, p] of joint j+1 (3 x 4): columns 0 and 1 swapped
+        self.T = np.zeros((nj, batch, 3, 4))
+        rot = self.T.view(np.complex128)  # (nj, N, 3, 2): element 0 is (R c1) + i (R c0)
+        self._rot = [rot[j, :, :, 0] for j in range(nj)]
+        self._flat = [self.T[j].reshape(3 * batch, 4) for j in range(nj)]
+        self._phase = np.zeros((batch, nj), dtype=np.complex128)
+        self._phase_col = [self._phase[:, j : j + 1] for j in range(nj)]
+        self._cos = self._phase.real
+        self._sin = self._phase.imag
+        if placement_is_identity(tip_placement):
+            self._tip_H = None
+            tip = self.T[nj - 1]
+        else:
+            self._tip_H = _homogeneous(tip_placement)
+            tip = np.zeros((batch, 3, 4))
+        self._tip = tip
+        self._tip_flat = tip.reshape(3 * batch, 4)
+        self.axes = self.T[:, :, :, 2]
+        """Joint axes ``z_j`` in the base frame, (nj, N, 3) (a view)."""
+        self.origins = self.T[:, :, :, 3]
+        """Joint origins ``p_j`` (m), (nj, N, 3) (a view)."""
+        self.tip_position = tip[:, :, 3]
+        """Tip position (m), (N, 3) (a view)."""
+        self._d = np.zeros((nj, batch, 3))
+        self._w = np.zeros((nj, batch, 3))
+        self._b = np.zeros((nj, batch))
+        self._G = np.zeros((batch, 3, 3))
+
+    def rotation(self, i: int, k: int) -> np.ndarray:
+        """Entry ``R[i, k]`` of the tip rotation matrix for every env, (N,) (a view).
+
+        :param i: row (0-2).
+        :param k: column (0-2).
+        """
+        return self._tip[:, i, (1, 0, 2)[k]]
+
+    def tip_rotation(self) -> np.ndarray:
+        """Tip rotation matrices (N, 3, 3) (a new array)."""
+        return self._tip[:, :, (1, 0, 2)].copy()
+
+    def forward(self, q: np.ndarray) -> None:
+        """Compute the placements (:attr:`T`, :attr:`axes`, :attr:`origins`, :attr:`tip_position`).
+
+        :param q: joint positions (rad), (N, nj).
+        """
+        np.cos(q, out=self._cos)
+        np.sin(q, out=self._sin)
+        H, flat, rot, phase = self._H, self._flat, self._rot, self._phase_col
+        np.copyto(self.T[0], self._T1)
+        np.multiply(rot[0], phase[0], out=rot[0])
+        for j in range(1, self.njoints):
+            np.dot(flat[j - 1], H[j], out=flat[j])
+            np.multiply(rot[j], phase[j], out=rot[j])
+        if self._tip_H is not None:
+            np.dot(flat[-1], self._tip_H, out=self._tip_flat)
+
+    def _lever(self) -> np.ndarray:
+        """``p_tip - p_j`` (m), (nj, N, 3)."""
+        return np.subtract(self.tip_position, self.origins, out=self._d)
+
+    def jacobian_x(self, out: np.ndarray) -> np.ndarray:
+        """Row 0 of the tip Jacobian at the last :meth:`forward`: ``d x_tip / d q_j = (z_j x (p_tip - p_j))_x``.
+
+        :param out: where to write it, (nj, N) (m/rad).
+        :returns: ``out``.
+        """
+        d = self._lever()
+        z = self.axes
+        np.multiply(z[..., 1], d[..., 2], out=out)
+        np.multiply(z[..., 2], d[..., 1], out=self._b)
+        np.subtract(out, self._b, out=out)
+        return out
+
+    def twist(self, dq: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """Tip twist ``J(q) q' = [v; omega]`` (m/s, rad/s, base axes) at the last :meth:`forward`.
+
+        ``omega = sum_j w_j`` and ``v = sum_j w_j x (p_tip - p_j)`` with ``w_j = z_j q'_j``;
+        the cross products come from ``G = sum_j w_j (p_tip - p_j)^T`` (one stacked matmul).
+
+        :param dq: joint speeds (rad/s), (N, nj).
+        :param out: where to write the twist, (N, 6).
+        :returns: ``out``.
+        """
+        d = self._lever()
+        w = np.multiply(self.axes, dq.T[:, :, None], out=self._w)
+        np.add.reduce(w, axis=0, out=out[:, 3:])
+        G = np.matmul(w.transpose(1, 2, 0), d.transpose(1, 0, 2), out=self._G)
+        np.subtract(G[:, 1, 2], G[:, 2, 1], out=out[:, 0])
+        np.subtract(G[:, 2, 0], G[:, 0, 2], out=out[:, 1])
+        np.subtract(G[:, 0, 1], G[:, 1, 0], out=out[:, 2])
+        return out
+
+
+def placement_is_identity(placement: pin.SE3) -> bool:
+    """True if ``placement`` is exactly the identity (then the tip is the last joint's frame)."""
+    return bool(np.array_equal(placement.rotation, np.eye(3)) and not np.any(placement.translation))
+
+
+class BlockDiagonalProduct:
+    """``out[b] = sum_k c[b, k] * w[k]`` over a batch: a product ``M w`` whose 6 x 6 blocks are all diagonal.
+
+    ``M`` is one of the (6 m, 48) matrices of :func:`~.integration.period_coefficients`,
+    one per env; ``w`` is the work vector stored slot-major (8, N, 6) and ``out`` has
+    shape (m, N, 6).  Blocks that are zero in every env are skipped, blocks that are
+    the identity (or minus it) in every env are added without a multiplication, all
+    others multiply per-env diagonals (N, 6).  The terms of a block are summed in slot
+    order.
+
+    :param work: the work vector (8, N, 6).
+    :param out: the result (m, N, 6).
+    :param tmp: scratch (N, 6).
+    """
+
+    def __init__(self, work: np.ndarray, out: np.ndarray, tmp: np.ndarray) -> None:
+        self.blocks = out.shape[0]
+        self.batch = out.shape[1]
+        self._arrays = (work, out, tmp)
+        # (block, slot) -> +1.0 / -1.0 (the same in every env) or per-env diagonals (N, 6)
+        self._terms: dict[tuple[int, int], float | np.ndarray] = {}
+        self._ops: list[tuple] = []
+        self._stale = True
+
+    def set_rows(self, rows: np.ndarray, matrices: np.ndarray) -> None:
+        """Use new coefficient matrices for some envs.
+
+        :param rows: env indices.
+        :param matrices: their matrices, (len(rows), 6 m, 48), or one (6 m, 48) for all of them.
+        :raises ValueError: if a 6 x 6 block is not diagonal.
+        """
+        rows = np.atleast_1d(np.asarray(rows, dtype=np.intp))
+        M = np.broadcast_to(matrices, (len(rows), 6 * self.blocks, 6 * _NSLOT))
+        blocks = M.reshape(len(rows), self.blocks, 6, _NSLOT, 6)  # [env, block, i, slot, j]
+        eye = np.eye(6, dtype=bool)
+        if np.any(np.where(eye[None, None, :, None, :], 0.0, blocks)):
+            raise ValueError("BlockDiagonalProduct: a 6 x 6 block of the coefficient matrix is not diagonal")
+        diag = np.einsum("rbjkj->rbkj", blocks)  # [env, block, slot, j]
+        for b in range(self.blocks):
+            for k in range(_NSLOT):
+                d = diag[:, b, k]
+                old = term = self._terms.get((b, k))
+                if term is None:
+                    if not np.any(d):
+                        continue
+                    term = np.zeros((self.batch, 6))
+                elif not isinstance(term, np.ndarray):
+                    if np.all(d == term):
+                        continue
+                    term = np.full((self.batch, 6), term)
+                term[rows] = d
+                if np.all(term == 1.0) or np.all(term == -1.0):
+                    term = float(term[0, 0])
+                if term is not old:  # a new term or a new kind: recompile (values change in place)
+                    self._terms[(b, k)] = term
+                    self._stale = True
+
+    def _compile(self) -> None:
+        work, out, tmp = self._arrays
+        ops: list[tuple] = []
+        for b in range(self.blocks):
+            o = out[b]
+            first = True
+            for k in range(_NSLOT):
+                term = self._terms.get((b, k))
+                if term is None:
+                    continue
+                src = work[k]
+                general = isinstance(term, np.ndarray)
+                if first:
+                    if general:
+                        ops.append((np.multiply, term, src, o))
+                    elif term == 1.0:
+                        ops.append((np.positive, src, None, o))
+                    else:
+                        ops.append((np.negative, src, None, o))
+                    first = False
+                elif general:
+                    ops.append((np.multiply, term, src, tmp))
+                    ops.append((np.add, o, tmp, o))
+                else:
+                    ops.append((np.add if term == 1.0 else np.subtract, o, src, o))
+            if first:  # no term: the block is zero
+                ops.append((np.positive, np.zeros_like(o), None, o))
+        self._ops = ops
+        self._stale = False
+
+    def __call__(self) -> None:
+        """Evaluate into ``out`` from ``work``."""
+        if self._stale:
+            self._compile()
+        for f, a, b, o in self._ops:
+            if b is None:
+                f(a, out=o)
+            else:
+                f(a, b, out=o)
+
+
+class BatchedExponentialTrapezoid:
+    """:class:`~.integration.ExponentialTrapezoid` over a batch of N plants (see the module doc).
+
+    :param plant: the batched plant it advances.
+    :param dt: control period (s), the voltage is held over it.
+    :param substeps: number of equal sub-steps per period (>= 1).
+    """
+
+    def __init__(self, plant: "BatchedPlant", dt: float, substeps: int = 1) -> None:
+        self.plant = plant
+        self.dt, self.substeps, self.h = check_period(dt, substeps)
+        n = plant.batch
+        self.work = np.zeros((_NSLOT, n, 6))
+        """Work vector, slot-major (8, N, 6): slot ``k`` is ``WORK_SLOTS[k]`` of every env."""
+        self._pq = np.zeros((2, n, 6))
+        self._tau = np.zeros((1, n, 6))
+        self._tmp = np.zeros((n, 6))
+        self.implicit_armature = np.zeros((n, 6))
+        """Per-env ``Kt Ke psi / L`` (kg m^2) of the predictor model."""
+        w = self.work
+        self._T0 = BlockDiagonalProduct(w, self._tau, self._tmp)
+        self._P = BlockDiagonalProduct(w, self._pq, self._tmp)
+        self._T1 = BlockDiagonalProduct(w, self._tau, self._tmp)
+        self._Y = BlockDiagonalProduct(w, plant.state, self._tmp)
+        self._cache: dict["MotorParameters", PeriodCoefficients] = {}
+        self.meters: list["EnergyMeter"] | None = None
+        """Optional per-env :class:`~.plant.EnergyMeter` fed after every sub-step (a per-env loop: slow)."""
+        s = _SLOT
+        tau = self._tau[0]
+        # (q, v, tau, out) of the predictor and corrector ABA calls, and their per-env rows
+        self._stage0 = (w[s["q0"]], w[s["v0"]], tau, w[s["a0"]])
+        self._stage1 = (self._pq[0], self._pq[1], tau, w[s["a1"]])
+        self._rows0 = tuple(list(a) for a in self._stage0) if plant.per_env_models else None
+        self._rows1 = tuple(list(a) for a in self._stage1) if plant.per_env_models else None
+
+    def coefficients(self, motor: "MotorParameters") -> PeriodCoefficients:
+        """:func:`~.integration.period_coefficients` at this integrator's sub-period (cached).
+
+        :param motor: the motors.
+        """
+        c = self._cache.get(motor)
+        if c is None:
+            if len(self._cache) > 4 * self.plant.batch:
+                self._cache.clear()
+            c = self._cache[motor] = period_coefficients(motor, self.h)
+        return c
+
+    def configure(self, rows: np.ndarray, motors: Sequence["MotorParameters"]) -> None:
+        """(Re)compute the coefficients of some envs.
+
+        :param rows: env indices.
+        :param motors: their motors, one per index.
+        """
+        rows = np.atleast_1d(np.asarray(rows, dtype=np.intp))
+        coeffs = [self.coefficients(m) for m in motors]
+        distinct = coeffs[:1] if all(c is coeffs[0] for c in coeffs) else coeffs
+        for name, product in (("T0", self._T0), ("P", self._P), ("T1", self._T1), ("Y", self._Y)):
+            matrices = [getattr(c, name) for c in distinct]
+            product.set_rows(rows, np.array(matrices) if len(matrices) > 1 else matrices[0])
+        self.implicit_armature[rows] = [c.implicit_armature for c in coeffs]
+
+    def step(self, u: np.ndarray) -> None:
+        """Advance every plant by one control period.
+
+        :param u: the held, already saturated voltages (V), (N, 6).
+        """
+        p = self.plant
+        w = self.work
+        state = p.state
+        s = _SLOT
+        w[s["u"]] = u
+        meters = self.meters
+        w_state, f0, f1 = w[:3], w[s["f0"]], w[s["f1"]]
+        pq = self._pq
+        for _ in range(self.substeps):
+            if meters is not None:
+                before = (state.copy(), p.force > 0.0, p.tip_speed_x())
+            np.copyto(w_state, state)  # slots q0, v0, i0
+            np.copyto(f0, p.contact_torque)
+            self._T0()
+            p.forward_dynamics(True, *self._stage0, rows=self._rows0)
+            self._P()
+            p.update_contact(pq[0], pq[1], out=f1)
+            self._T1()
+            p.forward_dynamics(False, *self._stage1, rows=self._rows1)
+            self._Y()
+            p.update_contact(state[0], state[1])
+            if meters is not None:
+                y0, contact0, xdot0 = before
+                contact = contact0 | (p.force > 0.0)
+                xdot1 = p.tip_speed_x()
+                y0 = y0.transpose(1, 0, 2).reshape(p.batch, 18)
+                y1 = state.transpose(1, 0, 2).reshape(p.batch, 18)
+                for i, meter in enumerate(meters):
+                    meter.accumulate(y0[i], y1[i], u[i], self.h, float(xdot0[i]), float(xdot1[i]), bool(contact[i]))
+
+
+class BatchedPlant:
+    """N simulated plants: states, per-env parameters, contact, and the period-step integrator.
+
+    :param arm: the arm (its Pinocchio model is copied).
+    :param parameters: the nominal parameters (every env starts with them).
+    :param dt: control period (s).
+    :param substeps: integrator sub-steps per period.
+    :param batch: number of envs ``N`` (>= 1).
+    :param per_env_models: give every env its own Pinocchio models (needed when link
+        masses or motors differ between envs); otherwise all envs share one pair and
+        the ABA calls are batched.
+    :param num_threads: threads of ``pin.abaInParallel`` (shared models only).
+    """
+
+    def __init__(
+        self,
+        arm: "PumaArm",
+        parameters: PlantParameters,
+        dt: float,
+        substeps: int,
+        batch: int,
+        per_env_models: bool = False,
+        num_threads: int = 1,
+    ) -> None:
+        if int(batch) != batch or batch < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {batch!r}")
+        if int(num_threads) != num_threads or num_threads < 1:
+            raise ValueError(f"num_threads must be an integer >= 1, got {num_threads!r}")
+        self.batch = n = int(batch)
+        self.num_threads = int(num_threads)
+        self.arm = arm
+        self.model = arm.model.copy()
+        self.model_implicit = arm.model.copy()
+        self._nominal_inertias = [self.model.inertias[i].copy() for i in range(self.model.njoints)]
+        tip = self.model.frames[arm.ee_frame_id]
+        if tip.parentJoint != self.model.njoints - 1:
+            raise ValueError("batched kinematics needs the tip frame on the last joint")
+        self.kinematics = BatchedKinematics(self.model, tip.placement, n)
+        self.state = np.zeros((3, n, 6))
+        """``[q (rad), q' (rad/s), Ia (A)]`` of every env, block-major (3, N, 6)."""
+        self.q, self.dq, self.current = self.state
+        self.force = np.zeros(n)
+        """Wall force ``f`` (N) of every env at its current state."""
+        self.contact_torque = np.zeros((n, 6))
+        """``J(q)^T F_ext`` (N m) of every env at its current state."""
+        self.wall_position = np.zeros(n)
+        self.wall_stiffness = np.zeros(n)
+        self.wall_damping = np.zeros(n)
+        self.parameters: list[PlantParameters] = [parameters] * n
+        """Parameters of every env's plant."""
+        self.per_env_models = bool(per_env_models)
+        self._nominal = parameters
+        self._jx = np.zeros((6, n))
+        self._pen = np.zeros(n)
+        self._free = np.zeros(n, dtype=bool)
+        self._xdot = np.zeros(n)
+        self._any_damping = False
+        self.integrator = BatchedExponentialTrapezoid(self, dt, substeps)
+        if self.per_env_models:
+            self._pools = [(pin.ModelPool(self.model, 1), pin.ModelPool(self.model_implicit, 1)) for _ in range(n)]
+        self.set_parameters(np.arange(n), [parameters] * n)
+
+    # --- parameters ----------------------------------------------------------------
+    def set_parameters(self, rows: np.ndarray, parameters: Sequence[PlantParameters]) -> None:
+        """Use new parameters for envs ``rows`` from now on (e.g. at reset).
+
+        :param rows: env indices.
+        :param parameters: one :class:`~.plant.PlantParameters` per index.
+        :raises ValueError: if the models are shared and the parameters change link masses or motors.
+        """
+        rows = np.atleast_1d(np.asarray(rows, dtype=np.intp))
+        parameters = list(parameters)
+        nominal = self._nominal
+        if not self.per_env_models:
+            for par in parameters:
+                if par.motor != nominal.motor or not np.array_equal(par.link_mass_scale, nominal.link_mass_scale):
+                    raise ValueError("per_env_models=False: every env must keep the nominal link masses and motors")
+        for i, par in zip(rows.tolist(), parameters):
+            self.parameters[i] = par
+            wall = par.wall
+            self.wall_position[i] = wall.position
+            self.wall_stiffness[i] = wall.stiffness
+            self.wall_damping[i] = wall.damping
+        self._any_damping = bool(np.any(self.wall_damping > 0.0))
+        self.integrator.configure(rows, [par.motor for par in parameters])
+        implicit = self.integrator.implicit_armature
+        if self.per_env_models:
+            for i, par in zip(rows.tolist(), parameters):
+                pool, pool_implicit = self._pools[i]
+                configure_models(pool.getModel(0), pool_implicit.getModel(0), self._nominal_inertias, par, implicit[i])
+        elif not hasattr(self, "_pool"):
+            configure_models(self.model, self.model_implicit, self._nominal_inertias, nominal, implicit[0])
+            self._pool = pin.ModelPool(self.model, self.num_threads)
+            self._pool_implicit = pin.ModelPool(self.model_implicit, self.num_threads)
+
+    # --- dynamics, kinematics and contact -------------------------------------------
+    def forward_dynamics(
+        self,
+        implicit: bool,
+        q: np.ndarray,
+        v: np.ndarray,
+        tau: np.ndarray,
+        out: np.ndarray,
+        rows: tuple[list[np.ndarray], ...] | None = None,
+    ) -> None:
+        """ABA of every env, ``(q, v, tau)`` (N, 6) each, into ``out`` (N, 6) (rad/s^2).
+
+        :param implicit: use the predictor's model (armature with the implicit back-EMF term).
+        :param rows: with per-env models, the per-env row views of ``(q, v, tau, out)``
+            (made from them when omitted).
+        """
+        if not self.per_env_models:
+            pool = self._pool_implicit if implicit else self._pool
+            pin.abaInParallel(self.num_threads, pool, q.T, v.T, tau.T, out.T)
+            return
+        if rows is None:
+            rows = (list(q), list(v), list(tau), list(out))
+        k = 1 if implicit else 0
+        aba = pin.abaInParallel
+        for pools, qi, vi, ti, oi in zip(self._pools, *rows):
+            aba(1, pools[k], qi, vi, ti, oi)
+
+    def update_contact(self, q: np.ndarray, dq: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Kinematics at ``(q, dq)`` (N, 6), the wall forces (:attr:`force`) and ``J^T F_ext`` (N m).
+
+        :param out: where to write ``J^T F_ext`` (N, 6); default :attr:`contact_torque`.
+        :returns: ``out``.
+        """
+        if out is None:
+            out = self.contact_torque
+        kin = self.kinematics
+        kin.forward(q)
+        f = self.force
+        pen = np.subtract(kin.tip_position[:, 0], self.wall_position, out=self._pen)
+        free = np.less(pen, 0.0, out=self._free)
+        if free.all():
+            f[:] = 0.0
+            out[:] = 0.0
+            return out
+        jx = kin.jacobian_x(self._jx)
+        np.multiply(self.wall_stiffness, pen, out=f)
+        if self._any_damping:
+            xdot = np.einsum("jn,nj->n", jx, dq, out=self._xdot)
+            damped = self.wall_damping > 0.0
+            f += self.wall_damping * xdot
+            np.copyto(f, 0.0, where=damped & (f < 0.0))
+        np.copyto(f, 0.0, where=free)
+        np.multiply(jx.T, f[:, None], out=out)
+        return out
+
+    def tip_speed_x(self) -> np.ndarray:
+        """Tip speed along x (m/s), (N,), at the last kinematics update and the current joint speeds (a new array)."""
+        jx = self.kinematics.jacobian_x(np.zeros((6, self.batch)))
+        return np.einsum("jn,nj->n", jx, self.dq)
+
+    # --- state ----------------------------------------------------------------------
+    def reset(self, rows: np.ndarray, q: np.ndarray) -> None:
+        """Put some envs at rest with zero current, then update every env's kinematics and contact.
+
+        :param rows: env indices.
+        :param q: their joint positions (rad), (6,) or (len(rows), 6).
+        """
+        self.state[0, rows] = q
+        self.state[1:, rows] = 0.0
+        self.update_contact(self.q, self.dq)
+
+    def step(self, u: np.ndarray) -> None:
+        """Advance every env one control period.
+
+        :param u: the held, already saturated voltages (V), (N, 6).
+        """
+        self.integrator.step(u)

@@ -1,0 +1,442 @@
+"""``puma-impedance bench``: the simulator's speed against its peers and against its limit.
+
+Everything runs in one process, interleaved: each repeat times one block of every case
+in turn (a block lasts about ``--block-seconds``), and a case's figure is the median
+over the repeats, which is robust to a machine whose load drifts.  Cases:
+
+* ``PumaImpedance-v0`` single env (``gym.make``, random voltages of +-20 V, resets
+  included when an episode ends);
+* the batched vector env (``gym.make_vec(..., vectorization_mode="vector_entry_point")``)
+  for N = 1, 16, 64, 256 (cost per env-step), and at the largest N with
+  ``randomization=True`` (per-env models: a loop of per-env ABA calls);
+* ``SyncVectorEnv`` of single envs at the same N;
+* Gymnasium's MuJoCo ``Reacher-v5`` and ``Pusher-v5`` as peers (skipped without mujoco);
+* the limit of this design: the raw cost of the Pinocchio calls of one step (two
+  ``aba``, two ``computeJointJacobians`` and one ``getJointJacobian`` on a fixed state,
+  in a tight loop), and for the batched env the two ``abaInParallel`` calls per env-step;
+* the Fourier-series controller's ``predict`` on a stored observation, and a full
+  4 s FS episode (env + controller, reset included).
+
+The targets (the project's, for its 2-core build machine, one thread) are printed with
+the measured ratios; they are figures, never assertions.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+__all__ = ["add_parser", "run", "run_bench", "TARGETS"]
+
+ENV_ID = "PumaImpedance-v0"
+PEERS = ("Reacher-v5", "Pusher-v5")
+DEFAULT_NUM_ENVS = (1, 16, 64, 256)
+QUICK_NUM_ENVS = (1, 4)
+
+#: name -> (comparison, bound, what it is)
+TARGETS: dict[str, tuple[str, float, str]] = {
+    "batched_us_per_env_step": ("<=", 3.0, "batched env, microseconds per env-step at the largest N"),
+    "batched_over_sync": (">=", 4.0, "batched / SyncVectorEnv throughput at the largest N"),
+    "single_over_reacher": (">=", 1.0, "single env / Reacher-v5 throughput"),
+    "single_over_pinocchio": ("<=", 3.0, "single env step / raw Pinocchio calls of one step"),
+    "fs_episode_seconds": ("<=", 0.5, "4 s FS episode wall time (s)"),
+}
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("bench", help="benchmark the single and batched envs against peers and the Pinocchio limit")
+    p.add_argument("--json", default=None, metavar="PATH", help="write the results to this JSON file")
+    p.add_argument("--plot", default=None, metavar="PATH", help="save a plot of cost per env-step against N")
+    p.add_argument("--quick", action="store_true", help="a few seconds: 3 repeats, short blocks, N = 1 and 4")
+    p.add_argument("--repeats", type=int, default=None, help="interleaved repeats (default 15, quick 3)")
+    p.add_argument("--block-seconds", type=float, default=None, help="duration of one timed block (default 0.1 s)")
+    p.add_argument("--num-envs", type=int, nargs="+", default=None, help="batch sizes N (default 1 16 64 256)")
+    p.add_argument("--threads", type=int, default=1, help="threads of the batched env's abaInParallel (default 1)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    result = run_bench(
+        num_envs=args.num_envs or (QUICK_NUM_ENVS if args.quick else DEFAULT_NUM_ENVS),
+        repeats=args.repeats or (3 if args.quick else 15),
+        block_seconds=args.block_seconds or (0.01 if args.quick else 0.1),
+        threads=args.threads,
+        quick=args.quick,
+    )
+    print(format_table(result))
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(result, fh, indent=2)
+        print(f"wrote {args.json}")
+    if args.plot:
+        plot(result, args.plot)
+        print(f"wrote {args.plot}")
+    return 0
+
+
+# --- cases ---------------------------------------------------------------------------------
+@dataclass
+class _Case:
+    """One timed thing: ``run(k)`` performs ``k`` units of ``env_steps`` env-steps each and returns the seconds."""
+
+    name: str
+    run: Callable[[int], float]
+    env_steps: int = 1
+    units: int = 1
+    samples: list[float] = field(default_factory=list)
+
+    def calibrate(self, block_seconds: float) -> None:
+        self.run(1)  # warm-up
+        k = 1
+        while True:
+            elapsed = self.run(k)
+            if elapsed >= 0.2 * block_seconds or k >= 1 << 20:
+                break
+            k *= 4
+        self.units = max(1, int(round(k * block_seconds / max(elapsed, 1e-9))))
+
+    def sample(self) -> None:
+        self.samples.append(self.run(self.units) / (self.units * self.env_steps))
+
+    @property
+    def median(self) -> float:
+        """Median seconds per env-step."""
+        return statistics.median(self.samples)
+
+
+def _stepping_case(name: str, env: Any, actions: np.ndarray, vector: bool = False) -> _Case:
+    """An env stepped with a bank of actions; a single env is reset when an episode ends, a vector env autoresets."""
+    env.reset(seed=0)
+    bank = list(actions)
+    size = len(bank)
+    state = {"i": 0}
+
+    def run(k: int) -> float:
+        step, reset = env.step, env.reset
+        i = state["i"]
+        t0 = time.perf_counter()
+        for _ in range(k):
+            _, _, terminated, truncated, _ = step(bank[i])
+            i = i + 1 if i + 1 < size else 0
+            if not vector and (terminated or truncated):
+                reset()
+        elapsed = time.perf_counter() - t0
+        state["i"] = i
+        return elapsed
+
+    return _Case(name, run, env_steps=env.num_envs if vector else 1)
+
+
+def _pinocchio_single_case() -> _Case:
+    """The Pinocchio calls of one single-env step on a fixed state."""
+    import gymnasium as gym
+    import pinocchio as pin
+
+    env = gym.make(ENV_ID)
+    env.reset(seed=0)
+    plant = env.unwrapped.plant
+    q = plant.q.copy()
+    v = np.full(6, 0.1)
+    tau = np.full(6, 1.0)
+    model, data, model_i, data_i = plant.model, plant.data, plant.model_implicit, plant.data_implicit
+    kin = model.createData()
+    joint = plant.ee_joint
+    frame = pin.LOCAL_WORLD_ALIGNED
+
+    def run(k: int) -> float:
+        aba, jac, get = pin.aba, pin.computeJointJacobians, pin.getJointJacobian
+        t0 = time.perf_counter()
+        for _ in range(k):
+            aba(model_i, data_i, q, v, tau)
+            jac(model, kin, q)
+            aba(model, data, q, v, tau)
+            jac(model, kin, q)
+            get(model, kin, joint, frame)
+        return time.perf_counter() - t0
+
+    return _Case("pinocchio/single", run)
+
+
+def _pinocchio_batched_case(n: int, threads: int) -> _Case:
+    """The two ``abaInParallel`` calls of one batched step, per env-step."""
+    import pinocchio as pin
+
+    from .vector_env import PumaImpedanceVectorEnv
+
+    venv = PumaImpedanceVectorEnv(n, num_threads=threads)
+    venv.reset(seed=0)
+    plant = venv.plant
+    q = np.ascontiguousarray(plant.q)
+    v = np.full((n, 6), 0.1)
+    tau = np.full((n, 6), 1.0)
+    out = np.zeros((n, 6))
+
+    def run(k: int) -> float:
+        aba = pin.abaInParallel
+        pool, pool_i = plant._pool, plant._pool_implicit
+        t0 = time.perf_counter()
+        for _ in range(k):
+            aba(threads, pool_i, q.T, v.T, tau.T, out.T)
+            aba(threads, pool, q.T, v.T, tau.T, out.T)
+        return time.perf_counter() - t0
+
+    return _Case(f"pinocchio/batched/{n}", run, env_steps=n)
+
+
+def _fs_predict_case() -> _Case:
+    import gymnasium as gym
+
+    from controllers import FourierSeriesImpedanceController
+
+    env = gym.make(ENV_ID)
+    controller = FourierSeriesImpedanceController(env)
+    obs, _ = env.reset(seed=0)
+    controller.predict(obs)
+    obs, *_ = env.step(controller.predict(obs)[0])
+    stored = obs.copy()
+
+    def run(k: int) -> float:
+        predict = controller.predict
+        t0 = time.perf_counter()
+        for _ in range(k):
+            predict(stored)
+        return time.perf_counter() - t0
+
+    return _Case("fs/predict", run)
+
+
+def _fs_episode() -> Callable[[], tuple[float, int]]:
+    import gymnasium as gym
+
+    from controllers import FourierSeriesImpedanceController
+
+    env = gym.make(ENV_ID)
+    controller = FourierSeriesImpedanceController(env)
+
+    def episode() -> tuple[float, int]:
+        t0 = time.perf_counter()
+        obs, _ = env.reset(seed=0)
+        steps = 0
+        done = False
+        while not done:
+            obs, _, terminated, truncated, _ = env.step(controller.predict(obs)[0])
+            steps += 1
+            done = terminated or truncated
+        return time.perf_counter() - t0, steps
+
+    return episode
+
+
+# --- the run ---------------------------------------------------------------------------------
+def _machine() -> dict[str, Any]:
+    import gymnasium
+    import pinocchio
+
+    info: dict[str, Any] = {
+        "processor": platform.processor() or platform.machine(),
+        "cpus": os.cpu_count(),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "pinocchio": pinocchio.__version__,
+        "gymnasium": gymnasium.__version__,
+    }
+    try:
+        info["load_average_1min"] = os.getloadavg()[0]
+    except OSError:  # pragma: no cover - not on every platform
+        pass
+    try:
+        import mujoco
+
+        info["mujoco"] = mujoco.__version__
+    except ImportError:
+        info["mujoco"] = None
+    return info
+
+
+def run_bench(
+    num_envs: tuple[int, ...] | list[int] = DEFAULT_NUM_ENVS,
+    repeats: int = 15,
+    block_seconds: float = 0.1,
+    threads: int = 1,
+    quick: bool = False,
+    log: Callable[[str], None] = print,
+) -> dict[str, Any]:
+    """Run every case interleaved; returns the results (the JSON of ``--json``).
+
+    :param num_envs: batch sizes N of the batched and SyncVectorEnv cases.
+    :param repeats: interleaved repeats (the medians are over them).
+    :param block_seconds: duration of one timed block of a case (s).
+    :param threads: threads of the batched env's ``abaInParallel``.
+    :param quick: recorded in the settings (the test run).
+    :param log: progress messages.
+    """
+    import gymnasium as gym
+
+    num_envs = sorted({int(n) for n in num_envs})
+    rng = np.random.default_rng(0)
+    cases: list[_Case] = []
+    log("setting up the cases ...")
+    puma_actions = rng.uniform(-20, 20, size=(1000, 6)).astype(np.float32)
+    cases.append(_stepping_case("single", gym.make(ENV_ID), puma_actions))
+    for n in num_envs:
+        bank = rng.uniform(-20, 20, size=(max(8, 2000 // n), n, 6)).astype(np.float32)
+        batched = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", num_threads=threads)
+        cases.append(_stepping_case(f"batched/{n}", batched, bank, vector=True))
+        sync = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="sync")
+        cases.append(_stepping_case(f"sync/{n}", sync, bank, vector=True))
+    big = num_envs[-1]
+    randomized = gym.make_vec(
+        ENV_ID, num_envs=big, vectorization_mode="vector_entry_point", num_threads=threads, randomization=True
+    )
+    bank = rng.uniform(-20, 20, size=(max(8, 2000 // big), big, 6)).astype(np.float32)
+    cases.append(_stepping_case(f"batched_randomized/{big}", randomized, bank, vector=True))
+    peers: dict[str, Any] = {}
+    for peer in PEERS:
+        try:
+            env = gym.make(peer)
+        except Exception as exc:  # mujoco (the optional extra) not installed
+            peers[peer] = {"skipped": f"{type(exc).__name__}: {exc}"}
+            log(f"{peer} skipped ({exc}); install the 'mujoco' extra for the peer measurement")
+            continue
+        low, high = env.action_space.low, env.action_space.high
+        cases.append(_stepping_case(peer, env, rng.uniform(low, high, size=(1000, *low.shape)).astype(np.float32)))
+    cases.append(_pinocchio_single_case())
+    cases.append(_pinocchio_batched_case(num_envs[-1], threads))
+    cases.append(_fs_predict_case())
+    episode = _fs_episode()
+    episode()  # warm-up
+    for case in cases:
+        case.calibrate(block_seconds)
+    log(f"timing {len(cases)} cases, {repeats} interleaved repeats of ~{block_seconds} s blocks ...")
+    episodes: list[float] = []
+    steps = 0
+    for _ in range(repeats):
+        for case in cases:
+            case.sample()
+        seconds, steps = episode()
+        episodes.append(seconds)
+    by_name = {case.name: case for case in cases}
+
+    def entry(case: _Case) -> dict[str, float]:
+        med = case.median
+        return {"us_per_env_step": med * 1e6, "env_steps_per_s": 1.0 / med, "repeats": len(case.samples)}
+
+    result: dict[str, Any] = {
+        "machine": _machine(),
+        "settings": {"repeats": repeats, "block_seconds": block_seconds, "threads": threads, "quick": quick,
+                     "num_envs": num_envs},  # fmt: skip
+        "single_env": entry(by_name["single"]),
+        "batched": {str(n): entry(by_name[f"batched/{n}"]) for n in num_envs},
+        "sync": {str(n): entry(by_name[f"sync/{n}"]) for n in num_envs},
+        "batched_randomized": {str(num_envs[-1]): entry(by_name[f"batched_randomized/{num_envs[-1]}"])},
+        "peers": {peer: peers.get(peer) or entry(by_name[peer]) for peer in PEERS},
+        "pinocchio": {
+            "single_step_us": by_name["pinocchio/single"].median * 1e6,
+            "batched_aba_us_per_env_step": by_name[f"pinocchio/batched/{num_envs[-1]}"].median * 1e6,
+            "batched_n": num_envs[-1],
+        },
+        "fs_controller": {"us_per_predict": by_name["fs/predict"].median * 1e6},
+        "fs_episode": {"seconds": statistics.median(episodes), "steps": steps},
+    }
+    result["targets"] = _targets(result)
+    return result
+
+
+def _targets(r: dict[str, Any]) -> dict[str, Any]:
+    n = str(r["settings"]["num_envs"][-1])
+    single = r["single_env"]["us_per_env_step"]
+    reacher = r["peers"]["Reacher-v5"]
+    values = {
+        "batched_us_per_env_step": r["batched"][n]["us_per_env_step"],
+        "batched_over_sync": r["sync"][n]["us_per_env_step"] / r["batched"][n]["us_per_env_step"],
+        "single_over_reacher": reacher["us_per_env_step"] / single if "us_per_env_step" in reacher else None,
+        "single_over_pinocchio": single / r["pinocchio"]["single_step_us"],
+        "fs_episode_seconds": r["fs_episode"]["seconds"],
+    }
+    out: dict[str, Any] = {}
+    for name, (op, bound, what) in TARGETS.items():
+        value = values[name]
+        met = None if value is None else (value <= bound if op == "<=" else value >= bound)
+        out[name] = {"value": value, "target": f"{op} {bound:g}", "met": met, "what": what, "n": int(n)}
+    return out
+
+
+# --- output ------------------------------------------------------------------------------------
+def format_table(r: dict[str, Any]) -> str:
+    """The results as a plain-text table."""
+    m = r["machine"]
+    lines = [
+        f"machine: {m['processor']}, {m['cpus']} CPUs, Python {m['python']}, numpy {m['numpy']}, "
+        f"pinocchio {m['pinocchio']}, mujoco {m['mujoco']}; load {m.get('load_average_1min', float('nan')):.2f}",
+        f"medians of {r['settings']['repeats']} interleaved repeats, batched with {r['settings']['threads']} thread(s)",
+        "",
+        f"{'case':<28} {'us/env-step':>12} {'env-steps/s':>12}",
+    ]
+
+    def row(name: str, e: dict[str, Any]) -> None:
+        if "us_per_env_step" in e:
+            lines.append(f"{name:<28} {e['us_per_env_step']:>12.2f} {e['env_steps_per_s']:>12.0f}")
+        else:
+            lines.append(f"{name:<28} {'skipped':>12}")
+
+    row(f"{ENV_ID} single", r["single_env"])
+    for n in r["batched"]:
+        row(f"batched N={n}", r["batched"][n])
+        row(f"SyncVectorEnv N={n}", r["sync"][n])
+    for n, e in r["batched_randomized"].items():
+        row(f"batched N={n} randomized", e)
+    for peer, e in r["peers"].items():
+        row(peer, e)
+    p = r["pinocchio"]
+    lines.append(f"{'Pinocchio calls of a step':<28} {p['single_step_us']:>12.2f}")
+    lines.append(f"{'abaInParallel x2, N=' + str(p['batched_n']):<28} {p['batched_aba_us_per_env_step']:>12.2f}")
+    lines.append(f"{'FS controller predict':<28} {r['fs_controller']['us_per_predict']:>12.2f}")
+    lines.append(f"{'FS episode (s, 4 s sim)':<28} {r['fs_episode']['seconds']:>12.3f}")
+    lines += ["", f"{'target':<26} {'measured':>10} {'target':>8}  met"]
+    for name, t in r["targets"].items():
+        value = "n/a" if t["value"] is None else f"{t['value']:.2f}"
+        met = "n/a" if t["met"] is None else ("yes" if t["met"] else "NO")
+        lines.append(f"{name:<26} {value:>10} {t['target']:>8}  {met}   ({t['what']}, N={t['n']})")
+    return "\n".join(lines)
+
+
+def plot(r: dict[str, Any], path: str) -> None:
+    """Cost per env-step against N for the batched env and SyncVectorEnv, with the single-env and peer lines."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(6.4, 4.2))
+    ax = fig.add_subplot(111)
+    ns = [int(n) for n in r["batched"]]
+    ax.plot(ns, [r["batched"][str(n)]["us_per_env_step"] for n in ns], "o-", label="batched vector env")
+    ax.plot(ns, [r["sync"][str(n)]["us_per_env_step"] for n in ns], "s-", label="SyncVectorEnv of single envs")
+    for n, e in r["batched_randomized"].items():
+        ax.plot([int(n)], [e["us_per_env_step"]], "x", color="tab:blue", ms=8, label="batched, randomized plants")
+    ax.axhline(r["single_env"]["us_per_env_step"], color="k", ls="--", lw=1, label=f"{ENV_ID} single env")
+    reacher = r["peers"].get("Reacher-v5", {})
+    if "us_per_env_step" in reacher:
+        ax.axhline(reacher["us_per_env_step"], color="tab:red", ls=":", lw=1.2, label="Reacher-v5 (MuJoCo)")
+    ax.axhline(r["pinocchio"]["single_step_us"], color="tab:gray", ls="-.", lw=1, label="Pinocchio calls of a step")
+    ax.plot([r["pinocchio"]["batched_n"]], [r["pinocchio"]["batched_aba_us_per_env_step"]], "v", color="tab:green",
+            label="2 abaInParallel per env-step")  # fmt: skip
+    ax.axhline(TARGETS["batched_us_per_env_step"][1], color="tab:green", lw=0.8, alpha=0.5, label="target 3 us")
+    ax.set_xscale("log", base=2)
+    ax.set_yscale("log")
+    ax.set_xlabel("number of envs N")
+    ax.set_ylabel("cost per env-step (us)")
+    ax.set_title("PumaImpedance-v0 step cost", fontsize=10)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+

@@ -1,0 +1,323 @@
+"""Residual RL: wrapper semantics, zero-initialized policies, hyperparameters, statistics."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from agents import AgentObservation, ResidualPolicy, ResidualWrapper
+from agents.envs import SeedCycle, condition_kwargs
+from agents.hyperparams import ALGORITHMS, ZooHyperparams, load_hyperparams
+from agents.observation import AGENT_OBSERVATION_LAYOUT, OBSERVATION_CLIP
+from agents.stats import mean_ci
+from controllers import FourierSeriesImpedanceController, VoltageImpedanceController
+from puma_impedance_env.evaluation import run_episode
+
+ENV_ID = "PumaImpedance-v0"
+
+
+class Recorder(gym.Wrapper):
+    """Records every action the env receives."""
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        self.actions: list[np.ndarray] = []
+
+    def step(self, action):  # noqa: ANN001, ANN201
+        self.actions.append(np.array(action, copy=True))
+        return self.env.step(action)
+
+
+class ConstantBase:
+    """A base policy that always commands the same voltages."""
+
+    def __init__(self, voltage: np.ndarray) -> None:
+        self.voltage = np.asarray(voltage, dtype=np.float32)
+        self.calls = 0
+        self.resets = 0
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):  # noqa: ANN001, ANN201
+        self.calls += 1
+        return self.voltage.copy(), state
+
+    def reset(self) -> None:
+        self.resets += 1
+
+
+def _wrapped(base="fs", max_episode_steps=None, **kwargs):  # noqa: ANN001, ANN003, ANN202
+    make_kwargs = {} if max_episode_steps is None else {"max_episode_steps": max_episode_steps}
+    recorder = Recorder(gym.make(ENV_ID, **make_kwargs, **kwargs.pop("env_kwargs", {})))
+    return ResidualWrapper(recorder, base, **kwargs), recorder
+
+
+# --- spaces and mapping -------------------------------------------------------------------------
+def test_spaces_and_observation_layout() -> None:
+    env, _ = _wrapped("fs")
+    assert env.action_space == gym.spaces.Box(-1.0, 1.0, (6,), np.float32)
+    size = sum(n for _, n in AGENT_OBSERVATION_LAYOUT)
+    assert env.observation_space.shape == (size,) and env.observation_space.dtype == np.float32
+    assert env.observation_space.high[0] == OBSERVATION_CLIP
+    obs, info = env.reset(seed=0)
+    assert obs.dtype == np.float32 and env.observation_space.contains(obs)
+    index = env.observer.index
+    # at the reset the end effector sits on the target (up to float32 rounding of the pose), phase (sin, cos) = (0, 1)
+    np.testing.assert_allclose(obs[index["position_error"]], 0.0, atol=0.01)
+    np.testing.assert_allclose(obs[index["phase"]], [0.0, 1.0], atol=1e-7)
+    base_v = info["base_voltage"]
+    np.testing.assert_allclose(obs[index["base_voltage"]], base_v / 60.0, rtol=1e-6)
+    np.testing.assert_array_equal(obs[index["previous_action"]], 0.0)
+    obs, *_ = env.step(np.full(6, 0.5, np.float32))
+    np.testing.assert_array_equal(obs[index["previous_action"]], 0.5)
+    assert env.observation_space.contains(obs)
+
+
+def test_action_mapping_clipping_and_saturation_flags() -> None:
+    base = ConstantBase(np.array([50.0, -50.0, 0.0, 10.0, -10.0, 59.0]))
+    env, rec = _wrapped(base, scale=15.0, action_repeat=1)
+    env.reset(seed=0)
+    a = np.array([1.0, -1.0, 0.5, -0.2, 3.0, 7.0], np.float32)  # beyond [-1, 1] is clipped
+    _, _, _, _, info = env.step(a)
+    expected = np.clip(base.voltage.astype(float) + 15.0 * np.clip(a.astype(float), -1, 1), -60, 60).astype(np.float32)
+    np.testing.assert_array_equal(rec.actions[-1], expected)
+    np.testing.assert_array_equal(info["voltage"], expected)
+    np.testing.assert_array_equal(info["saturated"], [True, True, False, False, False, True])
+    np.testing.assert_allclose(info["residual"], 15.0 * np.clip(a, -1, 1))
+    # per-motor scale
+    env2, rec2 = _wrapped(base, scale=[1, 2, 3, 4, 5, 6], action_repeat=1)
+    env2.reset(seed=0)
+    env2.step(np.full(6, -0.5, np.float32))
+    np.testing.assert_allclose(rec2.actions[-1], base.voltage - 0.5 * np.arange(1, 7), rtol=1e-6)
+    # pure RL: the whole rail
+    env3, rec3 = _wrapped(None, action_repeat=1)
+    env3.reset(seed=0)
+    env3.step(np.array([1, -1, 0.5, 0, 0, 0], np.float32))
+    np.testing.assert_array_equal(rec3.actions[-1], [60, -60, 30, 0, 0, 0])
+    np.testing.assert_array_equal(env3.scale, 60.0)
+
+
+def test_bad_parameters_and_actions_raise() -> None:
+    env = gym.make(ENV_ID)
+    with pytest.raises(ValueError, match="base must be"):
+        ResidualWrapper(env, "pid")
+    with pytest.raises(ValueError, match="scale"):
+        ResidualWrapper(env, "fs", scale=0.0)
+    with pytest.raises(ValueError, match="scale"):
+        ResidualWrapper(env, "fs", scale=[1.0, 2.0])
+    with pytest.raises(ValueError, match="action_repeat"):
+        ResidualWrapper(env, "fs", action_repeat=0)
+    with pytest.raises(ValueError, match="action_repeat"):
+        ResidualWrapper(env, "fs", action_repeat=2.5)
+    with pytest.raises(ValueError, match="base"):
+        ResidualWrapper(env, object())
+    wrapped = ResidualWrapper(env, "fs")
+    with pytest.raises(RuntimeError, match="reset"):
+        wrapped.step(np.zeros(6))
+    wrapped.reset(seed=0)
+    with pytest.raises(ValueError, match="finite"):
+        wrapped.step(np.array([0, 0, np.nan, 0, 0, 0]))
+    with pytest.raises(ValueError, match="6 entries"):
+        wrapped.step(np.zeros(5))
+
+
+def test_action_repeat_reward_sum_and_truncation() -> None:
+    env, rec = _wrapped("voltage", action_repeat=10, max_episode_steps=23)
+    bare = gym.make(ENV_ID, max_episode_steps=23)
+    env.reset(seed=1)
+    bare.reset(seed=1)
+    rng = np.random.default_rng(0)
+    steps, truncated, episode_position = [], False, 0.0
+    while not truncated:
+        n_before = len(rec.actions)
+        obs, reward, terminated, truncated, info = env.step(rng.uniform(-1, 1, 6).astype(np.float32))
+        assert not terminated
+        commands = rec.actions[n_before:]
+        assert info["env_steps"] == len(commands)
+        steps.append(len(commands))
+        total, terms = 0.0, {"reward_position": 0.0, "reward_orientation": 0.0, "reward_voltage": 0.0}
+        for u in commands:  # replay the same voltages on a bare env: rewards and terms add up
+            _, r, _, _, bare_info = bare.step(u)
+            total += r
+            for k in terms:
+                terms[k] += bare_info[k]
+        assert reward == total
+        for k, v in terms.items():
+            assert info[k] == v
+        np.testing.assert_array_equal(info["x"], bare_info["x"])
+        episode_position += info["reward_position"]
+        assert info["episode_reward_position"] == pytest.approx(episode_position, rel=1e-12)
+    assert steps == [10, 10, 3]
+    assert info["episode_mean_position_error"] > 0
+
+
+def test_base_runs_every_env_step_and_resets() -> None:
+    base = ConstantBase(np.zeros(6))
+    env, rec = _wrapped(base, action_repeat=4, max_episode_steps=10)
+    env.reset(seed=0)
+    assert base.resets == 1 and base.calls == 1
+    env.step(np.zeros(6, np.float32))
+    assert len(rec.actions) == 4 and base.calls == 5  # one call per env step (on each new observation)
+    env.reset(seed=0)
+    assert base.resets == 2
+
+
+@pytest.mark.parametrize("name,cls", [("fs", FourierSeriesImpedanceController), ("voltage", VoltageImpedanceController)])
+def test_zero_residual_is_bit_for_bit_the_base_controller(name: str, cls: type) -> None:
+    """A full 4 s episode: the wrapped run with a = 0 executes exactly the bare controller's voltages."""
+    bare_env = gym.make(ENV_ID)
+    record = run_episode(bare_env, cls(bare_env), seed=0)
+    env, rec = _wrapped(name)
+    env.reset(seed=0)
+    rewards, done = [], False
+    while not done:
+        _, r, terminated, truncated, info = env.step(np.zeros(6, np.float32))
+        rewards.append(r)
+        done = terminated or truncated
+    commands = np.array(rec.actions)
+    assert commands.shape == (4000, 6) and truncated and not terminated
+    np.testing.assert_array_equal(commands.astype(np.float64), record.voltage)
+    np.testing.assert_array_equal(info["x"], record.x[-1])
+    np.testing.assert_array_equal(info["saturated"], record.saturated[-1])
+    per_agent_step = [sum(float(r) for r in chunk) for chunk in record.reward.reshape(400, 10)]
+    assert rewards == per_agent_step
+    # the deployment view with no agent is the bare controller too
+    policy_env = gym.make(ENV_ID)
+    replay = run_episode(policy_env, ResidualPolicy(policy_env, None, name), seed=0)
+    np.testing.assert_array_equal(replay.voltage, record.voltage)
+    np.testing.assert_array_equal(replay.x, record.x)
+
+
+class ScriptedAgent:
+    """A deterministic 'agent': a fixed linear map of the agent observation."""
+
+    def __init__(self, size: int) -> None:
+        self.W = np.random.default_rng(3).normal(0, 0.3, (6, size))
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):  # noqa: ANN001, ANN201
+        return np.tanh(self.W @ observation).astype(np.float32), state
+
+
+def test_residual_policy_replays_the_wrapped_rollout() -> None:
+    env, rec = _wrapped("fs", action_repeat=7, max_episode_steps=300, env_kwargs=condition_kwargs("randomized"))
+    agent = ScriptedAgent(env.observation_space.shape[0])
+    obs, _ = env.reset(seed=5)
+    done = False
+    while not done:
+        obs, _, terminated, truncated, _ = env.step(agent.predict(obs)[0])
+        done = terminated or truncated
+    policy_env = gym.make(ENV_ID, max_episode_steps=300, **condition_kwargs("randomized"))
+    replay = run_episode(policy_env, ResidualPolicy(policy_env, agent, "fs", action_repeat=7), seed=5)
+    np.testing.assert_array_equal(np.array(rec.actions, dtype=np.float64), replay.action)
+
+
+def test_seeding_and_determinism_under_randomization() -> None:
+    def rollout(seed: int) -> np.ndarray:
+        env, _ = _wrapped("fs", max_episode_steps=200, env_kwargs=condition_kwargs("randomized"))
+        obs, _ = env.reset(seed=seed)
+        rng = np.random.default_rng(0)
+        out = [obs]
+        for _ in range(5):
+            obs, *_ = env.step(rng.uniform(-1, 1, 6).astype(np.float32))
+            out.append(obs)
+        return np.array(out)
+
+    np.testing.assert_array_equal(rollout(11), rollout(11))
+    assert not np.array_equal(rollout(11), rollout(12))
+
+
+def test_seed_cycle_covers_the_same_held_out_set() -> None:
+    env = SeedCycle(gym.make(ENV_ID, randomization=True), [7, 8])
+    walls = [env.reset()[1]["plant_parameters"]["wall"]["position"] for _ in range(4)]
+    assert walls[0] == walls[2] and walls[1] == walls[3] and walls[0] != walls[1]
+    with pytest.raises(ValueError):
+        SeedCycle(env, [])
+
+
+def test_check_env_gymnasium_and_sb3() -> None:
+    from gymnasium.utils.env_checker import check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        check_env(ResidualWrapper(gym.make(ENV_ID), "fs"), skip_render_check=True)
+        sb3_check_env(ResidualWrapper(gym.make(ENV_ID), "voltage"), warn=False)
+        sb3_check_env(ResidualWrapper(gym.make(ENV_ID), None), warn=False)
+
+
+def test_agent_observation_is_scaled_and_clipped() -> None:
+    env = gym.make(ENV_ID)
+    observer = AgentObservation(env)
+    obs, _ = env.reset(seed=0)
+    reference = observer.build(obs, np.full(6, 30.0), np.zeros(6))
+    obs = obs.copy()
+    obs[env.unwrapped.obs_index["x_t"]][0] += 0.005  # 5 mm ahead
+    obs[env.unwrapped.obs_index["f_ext"]][0] = 1e6
+    built = observer.build(obs, np.full(6, 30.0), np.zeros(6))
+    shift = built[observer.index["position_error"]][0] - reference[observer.index["position_error"]][0]
+    assert shift == pytest.approx(0.5, rel=1e-4)
+    assert built[observer.index["force"]][0] == OBSERVATION_CLIP
+    np.testing.assert_allclose(built[observer.index["base_voltage"]], 0.5)
+
+
+# --- policies with a zero output layer -------------------------------------------------------------
+@pytest.mark.parametrize("algo", ALGORITHMS)
+def test_untrained_residual_policies_act_exactly_zero(algo: str) -> None:
+    import torch
+
+    from agents.training import algorithm_class
+
+    torch.set_num_threads(1)
+    hp = load_hyperparams(algo)
+    env = ResidualWrapper(gym.make(ENV_ID), "fs")
+    kwargs = {k: v for k, v in hp.algo_kwargs.items() if k in ("policy_kwargs",)}
+    model = algorithm_class(algo)(hp.policy, env, seed=0, device="cpu", **kwargs)
+    obs = np.random.default_rng(0).uniform(-3, 3, (16, env.observation_space.shape[0])).astype(np.float32)
+    action, _ = model.predict(obs, deterministic=True)
+    np.testing.assert_array_equal(action, 0.0)
+    if algo != "td3":  # TD3's actor is deterministic (exploration noise is added by the algorithm)
+        stochastic, _ = model.predict(obs, deterministic=False)
+        assert np.all(np.abs(stochastic) <= 1.0) and np.any(stochastic != 0.0)
+    if algo == "sac":
+        assert torch.all(model.actor.log_std.bias == -1.0)
+    if algo == "td3":
+        for p, q in zip(model.actor.parameters(), model.actor_target.parameters()):
+            assert torch.equal(p, q)
+
+
+# --- hyperparameters and statistics ---------------------------------------------------------------
+@pytest.mark.parametrize("algo", ALGORITHMS)
+def test_shipped_hyperparameter_files(algo: str) -> None:
+    hp = load_hyperparams(algo)
+    assert hp.n_timesteps > 0 and hp.wrapper_kwargs["base"] == "fs"
+    assert hp.wrapper_kwargs["action_repeat"] == 10
+    assert isinstance(hp.algo_kwargs["policy_kwargs"], dict)
+    if algo == "td3":
+        assert hp.algo_kwargs["action_noise"] is not None
+
+
+def test_hyperparameter_errors() -> None:
+    with pytest.raises(ValueError, match="algo"):
+        load_hyperparams("dqn")
+    with pytest.raises(ValueError, match="not supported"):
+        ZooHyperparams.from_dict("sac", {"n_timesteps": 10, "policy": "MlpPolicy", "normalize": True})
+    with pytest.raises(ValueError, match="ResidualWrapper"):
+        ZooHyperparams.from_dict("sac", {"n_timesteps": 10, "policy": "MlpPolicy", "env_wrapper": "x.Y"})
+    with pytest.raises(ValueError, match="only dict"):
+        ZooHyperparams.from_dict("sac", {"n_timesteps": 10, "policy": "MlpPolicy", "policy_kwargs": "__import__('os')"})
+    hp = ZooHyperparams.from_dict("ppo", {"n_timesteps": "1e4", "policy": "MlpPolicy", "learning_rate": "lin_1e-3"})
+    assert hp.n_timesteps == 10000 and hp.algo_kwargs["learning_rate"](0.5) == pytest.approx(5e-4)
+
+
+def test_mean_ci() -> None:
+    est = mean_ci([1.0, 2.0, 3.0])
+    assert est.mean == 2.0 and est.n == 3
+    assert est.half_width == pytest.approx(4.302652729911275 * 1.0 / math.sqrt(3))
+    assert math.isnan(mean_ci([1.0]).half_width)
+    assert mean_ci([]).n == 0
+    with pytest.raises(ValueError):
+        mean_ci([1.0, float("nan")])
+    with pytest.raises(ValueError):
+        mean_ci([1.0], confidence=1.5)

@@ -1,0 +1,183 @@
+"""Residual RL end to end: short SB3 runs (train, save, load, evaluate), the evaluate and compare commands."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from agents.evaluation import evaluate_episodes, evaluate_to_files, policy_factory
+from agents.hyperparams import ALGORITHMS
+from agents.residual import ResidualPolicy
+from agents.training import TrainConfig, load_run, train
+from controllers import FourierSeriesImpedanceController
+from agents.cli import compare as compare_cli
+from agents.cli import evaluate as evaluate_cli
+from agents.cli import train as train_cli
+from puma_impedance_env.cli import COMMANDS
+from puma_impedance_env.evaluation import run_episode
+
+#: a few hundred steps: enough for gradient updates, short enough for the suite
+SHORT = {
+    "sac": {"learning_starts": 100},
+    "td3": {"learning_starts": 100},
+    "ppo": {"n_steps": 100, "batch_size": 50, "n_epochs": 2},
+}
+
+
+def main(argv: list[str]) -> int:
+    """The project's command line restricted to this package's commands (independent of the other commands)."""
+    parser = argparse.ArgumentParser(prog="puma-impedance")
+    sub = parser.add_subparsers(dest="command", required=True)
+    for module in (train_cli, evaluate_cli, compare_cli):
+        module.add_parser(sub)
+    args = parser.parse_args(argv)
+    return int(args.func(args) or 0)
+
+
+def test_commands_are_registered() -> None:
+    assert COMMANDS["train"] == "agents.cli.train"
+    assert COMMANDS["evaluate"] == "agents.cli.evaluate"
+    assert COMMANDS["compare"] == "agents.cli.compare"
+
+
+@pytest.fixture(scope="module")
+def fs_return() -> float:
+    env = gym.make("PumaImpedance-v0")
+    return float(run_episode(env, FourierSeriesImpedanceController(env), seed=0).reward.sum())
+
+
+@pytest.mark.parametrize("algo", ALGORITHMS)
+def test_short_training_saves_loads_and_evaluates_the_same(tmp_path, algo: str, fs_return: float) -> None:
+    out = tmp_path / algo
+    result = train(
+        TrainConfig(
+            out=out, algo=algo, base="fs", timesteps=300, seed=0, eval_freq=300, checkpoint_freq=200,
+            progress_bar=False, overrides=SHORT[algo],
+        )
+    )
+    assert result.model_path.is_file() and (out / "run.json").is_file()
+    assert (out / "checkpoints" / "model_200_steps.zip").is_file()
+    assert (out / "best" / "best_model.zip").is_file()
+    monitor = next((out / "monitor").glob("*.monitor.csv")).read_text().splitlines()
+    assert "episode_reward_position" in monitor[1] and "episode_mean_position_error" in monitor[1]
+    np.testing.assert_array_equal(result.eval_timesteps, [0, 300])
+    # the untrained agent (zero output layer) is the FS controller: same return (float32 rewards in the VecEnv)
+    assert result.eval_returns[0] == pytest.approx(fs_return, rel=1e-5)
+    assert result.info.timesteps == 300 and result.info.algo == algo
+
+    model, info = load_run(result.model_path)
+    assert info == result.info
+    kwargs = info.wrapper_kwargs()
+    trained = evaluate_episodes(lambda env: ResidualPolicy(env, result.model, **kwargs), 1, 0, "nominal")
+    loaded = evaluate_episodes(lambda env: ResidualPolicy(env, model, **kwargs), 1, 0, "nominal")
+    assert loaded[0]["return"] == trained[0]["return"]
+    assert loaded[0]["rms_error_target"] == trained[0]["rms_error_target"]
+    # a checkpoint loads through the run directory too; a model without run.json (RL Zoo) with its algorithm
+    load_run(out / "checkpoints" / "model_200_steps.zip")
+    elsewhere = tmp_path / "zoo" / "PumaImpedance-v0.zip"
+    elsewhere.parent.mkdir()
+    elsewhere.write_bytes(result.model_path.read_bytes())
+    _, zoo_info = load_run(elsewhere, algo=algo)
+    assert zoo_info.base == "fs" and zoo_info.action_repeat == 10
+
+
+def test_training_is_deterministic_under_a_seed(tmp_path) -> None:
+    runs = [
+        train(TrainConfig(out=tmp_path / f"r{i}", algo="td3", base="voltage", timesteps=150, seed=4, eval_freq=1000,
+                          checkpoint_freq=0, progress_bar=False, overrides={"learning_starts": 50}))
+        for i in range(2)
+    ]
+    obs = np.random.default_rng(1).uniform(-2, 2, (8, runs[0].model.observation_space.shape[0])).astype(np.float32)
+    a0, _ = runs[0].model.predict(obs, deterministic=True)
+    a1, _ = runs[1].model.predict(obs, deterministic=True)
+    np.testing.assert_array_equal(a0, a1)
+    assert np.any(a0 != 0.0)
+
+
+def test_train_config_and_policy_errors(tmp_path) -> None:
+    with pytest.raises(ValueError, match="algo"):
+        TrainConfig(out=tmp_path, algo="dqn")
+    with pytest.raises(ValueError, match="base"):
+        TrainConfig(out=tmp_path, base="pid")
+    with pytest.raises(ValueError, match="timesteps"):
+        TrainConfig(out=tmp_path, timesteps=0)
+    with pytest.raises(ValueError, match="policy"):
+        policy_factory("pid")
+    with pytest.raises(ValueError, match="not found"):
+        load_run(tmp_path / "missing.zip")
+    (tmp_path / "orphan.zip").write_bytes(b"")
+    with pytest.raises(ValueError, match="run.json"):
+        load_run(tmp_path / "orphan.zip")
+
+
+def test_evaluate_command_writes_json_and_markdown(tmp_path, capsys) -> None:
+    assert main(["evaluate", "--policy", "voltage", "--episodes", "2", "--randomize", "--out", str(tmp_path)]) == 0
+    report = json.loads((tmp_path / "evaluation.json").read_text())
+    assert set(report["conditions"]) == {"nominal", "randomized"}
+    nominal = report["conditions"]["nominal"]["summary"]
+    assert nominal["return"]["n"] == 2 and nominal["return"]["ci95"] == 0.0  # deterministic nominal env
+    assert 11.0 < nominal["saturation_percent_mean"]["mean"] < 32.0  # the voltage controller chatters
+    randomized = report["conditions"]["randomized"]["episodes"]
+    assert randomized[0]["seed"] == 1_000_000 and randomized[1]["seed"] == 1_000_001
+    assert randomized[0]["return"] != randomized[1]["return"]
+    assert "| voltage | randomized | 2 |" in (tmp_path / "evaluation.md").read_text()
+    assert "RMS" in capsys.readouterr().out
+
+
+def test_evaluate_rejects_base_for_a_controller() -> None:
+    with pytest.raises(ValueError, match="--base"):
+        evaluate_to_files("fs", 1, 0, ["nominal"], base="voltage")
+    with pytest.raises(ValueError, match="condition"):
+        evaluate_to_files("fs", 1, 0, ["windy"])
+
+
+def test_quick_compare_through_ray_end_to_end(tmp_path) -> None:
+    pytest.importorskip("ray")
+    out = tmp_path / "compare"
+    argv = [
+        "compare", "--quick", "--out", str(out), "--timesteps", "200", "--seeds", "0,1", "--episodes", "1",
+        "--bases", "fs,none", "--eval-freq", "100", "--set", "learning_starts=100", "--num-cpus", "2",
+    ]
+    assert main(argv) == 0
+    table = (out / "table.md").read_text()
+    for label in ("FS alone", "FS + residual", "voltage alone", "pure RL", "Paired difference"):
+        assert label in table
+    report = json.loads((out / "results.json").read_text())
+    assert {j["name"] for j in report["jobs"]} == {"sac_fs_s0", "sac_fs_s1", "sac_none_s0", "sac_none_s1", "fs_alone", "voltage_alone"}
+    fs_res = report["summary"]["residual:fs"]["nominal"]["summary"]["return"]
+    assert fs_res["n"] == 2 and fs_res["ci95"] is not None
+    assert (out / "learning_curves.png").stat().st_size > 10_000
+    assert (out / "runs" / "sac_fs_s0" / "model.zip").is_file()
+    assert (out / "runs" / "sac_fs_s0" / "run.json").is_file()
+    # a model written by compare evaluates through the evaluate command's loader
+    label, _ = policy_factory(str(out / "runs" / "sac_fs_s0" / "model.zip"))
+    assert label.startswith("sac on fs")
+
+
+def test_parallel_training_envs(tmp_path) -> None:
+    result = train(
+        TrainConfig(out=tmp_path, algo="ppo", base="fs", timesteps=200, n_envs=2, vec_env="subproc", eval_freq=1000,
+                    checkpoint_freq=0, progress_bar=False, overrides={"n_steps": 50, "batch_size": 50, "n_epochs": 1})
+    )
+    assert result.info.n_envs == 2 and result.info.timesteps == 200
+    assert len(list((tmp_path / "monitor").glob("*.monitor.csv"))) == 2
+
+
+def test_compare_config_errors_and_grid(tmp_path) -> None:
+    from agents.compare import QUICK, CompareConfig
+
+    with pytest.raises(ValueError, match="algo"):
+        CompareConfig(out=tmp_path, algo="dqn")
+    with pytest.raises(ValueError, match="distinct"):
+        CompareConfig(out=tmp_path, seeds=(0, 0))
+    with pytest.raises(ValueError, match="bases"):
+        CompareConfig(out=tmp_path, bases=("pid",))
+    with pytest.raises(ValueError, match="executor"):
+        CompareConfig(out=tmp_path, executor="dask")
+    names = [job.name for job in CompareConfig(out=tmp_path).jobs()]
+    assert len(names) == 11 and names[-2:] == ["fs_alone", "voltage_alone"]
+    assert set(QUICK["overrides"]) == set(ALGORITHMS) and len(QUICK["seeds"]) >= 3

@@ -1,0 +1,37 @@
+"""``puma-impedance bench --quick`` runs in-process and reports every figure (no timing thresholds)."""
+
+from __future__ import annotations
+
+import json
+
+from puma_impedance_env import cli
+
+
+def test_bench_quick_writes_the_json_and_the_plot(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    figure = tmp_path / "bench.png"
+    assert cli.main(["bench", "--quick", "--json", str(out), "--plot", str(figure)]) == 0
+    result = json.loads(out.read_text())
+    assert {"machine", "settings", "single_env", "batched", "sync", "batched_randomized", "peers", "pinocchio",
+            "fs_controller", "fs_episode", "targets"} <= set(result)  # fmt: skip
+    assert result["settings"]["quick"] is True
+    ns = [str(n) for n in result["settings"]["num_envs"]]
+    assert list(result["batched"]) == ns and list(result["sync"]) == ns
+    entries = [result["single_env"], *result["batched"].values(), *result["sync"].values()]
+    for entry in entries + list(result["batched_randomized"].values()):
+        assert entry["us_per_env_step"] > 0 and entry["env_steps_per_s"] > 0
+    assert set(result["peers"]) == {"Reacher-v5", "Pusher-v5"}
+    for peer in result["peers"].values():
+        assert "us_per_env_step" in peer or "skipped" in peer
+    assert result["pinocchio"]["single_step_us"] > 0 and result["pinocchio"]["batched_aba_us_per_env_step"] > 0
+    assert result["fs_controller"]["us_per_predict"] > 0
+    assert result["fs_episode"]["steps"] == 4000 and result["fs_episode"]["seconds"] > 0
+    assert set(result["targets"]) == {
+        "batched_us_per_env_step", "batched_over_sync", "single_over_reacher", "single_over_pinocchio",
+        "fs_episode_seconds",
+    }  # fmt: skip
+    for target in result["targets"].values():
+        assert {"value", "target", "met", "what", "n"} <= set(target)
+    assert figure.stat().st_size > 0
+    printed = capsys.readouterr().out
+    assert "batched N=" in printed and "SyncVectorEnv N=" in printed and "target" in printed

@@ -1,0 +1,400 @@
+"""The batched vector env against N single envs, its Gymnasium/SB3 interfaces, seeding, errors and autoreset."""
+
+from __future__ import annotations
+
+import warnings
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
+from puma_impedance_env import ENV_ID, OBS_INDEX
+from puma_impedance_env.env import OBS_SIZE
+from puma_impedance_env.sb3_vec_env import PumaSB3VecEnv
+from puma_impedance_env.vector_env import PumaImpedanceVectorEnv, info_row_dicts, select_info_rows
+
+TOL = 1e-12
+#: the wall force is k_e times the penetration: compare the penetration to 1e-12 m (k_e <= 20,000 N/m)
+FORCE_TOL = 2e4 * TOL
+#: wall close to the start (0.4 m) so that the circle presses on it for most of the run; a penetration
+#: bound that the paper's target impedance reaches after about 0.15 s (the episode terminates) and short
+#: episodes (the randomized ones with a softer wall are truncated): every sub-env is autoreset
+SCENARIO = dict(wall_position=0.42, max_penetration=0.022, max_episode_steps=220)
+
+
+def _make_pair(num_envs: int, mode: AutoresetMode, **kwargs: Any) -> tuple[gym.vector.VectorEnv, SyncVectorEnv]:
+    kwargs = {**SCENARIO, **kwargs}
+    batched = gym.make_vec(ENV_ID, num_envs, vectorization_mode="vector_entry_point", autoreset_mode=mode, **kwargs)
+    reference = SyncVectorEnv([lambda: gym.make(ENV_ID, **kwargs) for _ in range(num_envs)], autoreset_mode=mode)
+    return batched, reference
+
+
+def _tolerance(key: str) -> float:
+    return FORCE_TOL if key.startswith("f_ext") else TOL
+
+
+def _assert_info_equal(a: dict[str, Any], b: dict[str, Any], where: str) -> None:
+    """Same keys and masks; values equal to 1e-12 (relative or absolute) where present."""
+    assert set(a) == set(b), f"{where}: keys differ: {sorted(set(a) ^ set(b))}"
+    for key, value in b.items():
+        other = a[key]
+        if key.startswith("_"):
+            np.testing.assert_array_equal(other, value, err_msg=f"{where}: mask {key}")
+        elif isinstance(value, dict):
+            _assert_info_equal(other, value, f"{where}/{key}")
+        elif value.dtype == object:
+            mask = b.get(f"_{key}", np.ones(len(value), dtype=bool))
+            for x, y in zip(other[mask], value[mask]):
+                if isinstance(y, np.ndarray):
+                    np.testing.assert_allclose(x, y, rtol=1e-6, atol=1e-6, err_msg=f"{where}: {key}")
+                else:
+                    assert x == y, f"{where}: {key}: {x!r} != {y!r}"
+        else:
+            assert other.shape == value.shape and other.dtype == value.dtype, f"{where}: {key}"
+            tol = _tolerance(key)
+            np.testing.assert_allclose(other, value, rtol=tol, atol=tol, err_msg=f"{where}: {key}")
+
+
+def _run_pair(num_envs: int, mode: AutoresetMode, steps: int, seed: int = 3, **kwargs: Any) -> dict[str, int]:
+    """Drive both vector envs with the same actions (the FS controller on the reference plus per-env offsets)."""
+    from controllers import FourierSeriesImpedanceController
+
+    batched, reference = _make_pair(num_envs, mode, **kwargs)
+    controller = FourierSeriesImpedanceController(reference.envs[0])
+    obs_b, info_b = batched.reset(seed=seed)
+    obs_r, info_r = reference.reset(seed=seed)
+    np.testing.assert_array_equal(obs_b, obs_r)
+    _assert_info_equal(info_b, info_r, "reset")
+    phase = np.arange(num_envs)[:, None] * 0.7 + np.arange(6)[None, :]
+    counts = {"terminated": 0, "truncated": 0, "contact": 0}
+    for k in range(steps):
+        actions = controller.predict(obs_r)[0] + (4.0 * np.sin(0.013 * k + phase)).astype(np.float32)
+        out_b = batched.step(actions)
+        out_r = reference.step(actions)
+        where = f"step {k}"
+        np.testing.assert_allclose(out_b[0], out_r[0], rtol=1e-6, atol=1e-6, err_msg=where)
+        np.testing.assert_allclose(out_b[1], out_r[1], rtol=TOL, atol=TOL, err_msg=where)
+        np.testing.assert_array_equal(out_b[2], out_r[2], err_msg=where)
+        np.testing.assert_array_equal(out_b[3], out_r[3], err_msg=where)
+        _assert_info_equal(out_b[4], out_r[4], where)
+        for i, env in enumerate(reference.envs):
+            y = env.unwrapped.plant.state
+            y_batched = batched.unwrapped.plant.state[:, i].reshape(18)
+            np.testing.assert_allclose(y_batched, y, rtol=TOL, atol=TOL, err_msg=where)
+        obs_r = out_r[0]
+        counts["terminated"] += int(out_r[2].sum())
+        counts["truncated"] += int(out_r[3].sum())
+        counts["contact"] += int((out_r[4]["f_ext"][:, 0] > 0).sum())
+    return counts
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [{}, {"randomization": True, "sensor_noise": True}],
+    ids=["nominal", "randomized+noise"],
+)
+def test_sub_envs_follow_single_envs_through_contact_and_autoreset(kwargs):
+    counts = _run_pair(3, AutoresetMode.NEXT_STEP, 420, **kwargs)
+    # the comparison covered contact and episode ends (and the autoresets after them)
+    assert counts["contact"] > 600 and counts["terminated"] >= 1, counts
+    if kwargs:
+        assert counts["truncated"] >= 1, counts
+
+
+def test_same_step_autoreset_matches_sync_vector_env():
+    counts = _run_pair(3, AutoresetMode.SAME_STEP, 420, randomization=True, sensor_noise=True)
+    assert counts["truncated"] >= 1 and counts["terminated"] >= 1, counts
+
+
+def test_substeps_damping_and_two_threads_match():
+    kwargs = {**SCENARIO, "substeps": 2, "wall_damping": 150.0, "wall_position": 0.405}
+    batched, reference = _make_pair(2, AutoresetMode.NEXT_STEP, **kwargs)
+    threaded = gym.make_vec(ENV_ID, num_envs=2, vectorization_mode="vector_entry_point", num_threads=2, **kwargs)
+    for env in (batched, reference, threaded):
+        env.reset(seed=8)
+    rng = np.random.default_rng(0)
+    contact = np.zeros(2, dtype=bool)
+    for _ in range(80):  # (OpenMP threads are slow on a loaded machine: keep it short)
+        actions = rng.uniform(-8, 8, (2, 6)).astype(np.float32) + np.float32([[25, 0, 0, 0, 0, 0]])
+        a, b, c = batched.step(actions), reference.step(actions), threaded.step(actions)
+        np.testing.assert_array_equal(a[0], c[0])
+        _assert_info_equal(a[4], b[4], "damped")
+        contact |= b[4]["f_ext"][:, 0] > 0
+    assert contact.all()
+
+
+def test_custom_links_with_a_tip_frame_off_the_last_joint_match():
+    from puma_impedance_env.arm import PUMA560_LINKS, DHLink
+
+    last = PUMA560_LINKS[-1]
+    links = PUMA560_LINKS[:-1] + (DHLink(0.06, 0.01, 0.0, last.mass, last.com, last.inertia),)
+    batched, reference = _make_pair(2, AutoresetMode.NEXT_STEP, links=links)
+    tip = batched.unwrapped.arm.model.frames[batched.unwrapped.arm.ee_frame_id].placement
+    assert not tip.isIdentity()
+    batched.reset(seed=2)
+    reference.reset(seed=2)
+    rng = np.random.default_rng(4)
+    contact = 0
+    for k in range(150):
+        actions = rng.uniform(-8, 8, (2, 6)).astype(np.float32) + np.float32([[0, 30, 0, 0, 0, 0]])
+        info = reference.step(actions)[4]
+        _assert_info_equal(batched.step(actions)[4], info, f"links step {k}")
+        contact += int((info["f_ext"][:, 0] > 0).sum())
+    assert contact > 100
+
+
+def test_no_truncation_runs_past_the_desired_table():
+    from puma_impedance_env import PumaImpedanceEnv
+
+    env = PumaImpedanceVectorEnv(1, max_episode_steps=None)
+    single = PumaImpedanceEnv()
+    env.reset(seed=0)
+    single.reset(seed=0)
+    for _ in range(4200):  # the table holds 4097 rows at first
+        _, _, _, truncated, info = env.step(np.zeros((1, 6)))
+        expected = single.step(np.zeros(6))[4]
+    assert not truncated[0]
+    np.testing.assert_array_equal(info["x_d"][0], expected["x_d"])
+    np.testing.assert_array_equal(info["ddx_d"][0], expected["ddx_d"])
+    assert info["time"][0] == expected["time"]
+
+
+def test_energy_account_matches():
+    batched, reference = _make_pair(2, AutoresetMode.NEXT_STEP, track_energy=True, max_episode_steps=60)
+    batched.reset(seed=1)
+    reference.reset(seed=1)
+    for _ in range(80):
+        actions = np.full((2, 6), 12.0, dtype=np.float32)
+        _assert_info_equal(batched.step(actions)[4], reference.step(actions)[4], "energy")
+
+
+def test_make_vec_returns_the_batched_env():
+    env = gym.make_vec(ENV_ID, num_envs=4)  # the vector entry point is the default mode
+    assert isinstance(env, PumaImpedanceVectorEnv) and env.num_envs == 4
+    assert env.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+    assert env.spec.id == ENV_ID and env.max_episode_steps == 4000
+    single = gym.make(ENV_ID)
+    assert env.single_observation_space == single.observation_space
+    assert env.single_action_space == single.action_space
+    assert env.observation_space.shape == (4, OBS_SIZE) and env.observation_space.dtype == np.float32
+    assert env.action_space.shape == (4, 6) and env.action_space.dtype == np.float32
+    assert env.obs_index == OBS_INDEX
+    assert env.dt == single.unwrapped.dt and env.motor == single.unwrapped.motor
+    assert "num_envs=4" in repr(env)
+
+
+def test_spaces_dtype_and_nan_free_observations():
+    env = PumaImpedanceVectorEnv(3, randomization=True, sensor_noise=True, max_episode_steps=50)
+    obs, info = env.reset(seed=0)
+    assert obs.dtype == np.float32 and env.observation_space.contains(obs)
+    rng = np.random.default_rng(2)
+    for _ in range(120):
+        obs, reward, terminated, truncated, info = env.step(rng.uniform(-60, 60, (3, 6)))
+        assert obs.dtype == np.float32 and env.observation_space.contains(obs) and np.all(np.isfinite(obs))
+        assert reward.dtype == np.float64 and reward.shape == (3,)
+        assert terminated.dtype == np.bool_ and truncated.dtype == np.bool_
+    for name in ("q", "x", "x_t", "f_ext", "voltage"):
+        assert info[name].dtype == np.float64 and info[name].shape == (3, 6)
+        assert info[f"_{name}"].dtype == np.bool_
+
+
+@pytest.mark.parametrize(
+    "action, message",
+    [
+        (np.array([[0, 0, np.nan, 0, 0, 0.0], [0.0] * 6]), r"finite.*\(0, 2\)"),
+        (np.array([[0.0] * 6, [0, 0, 0, 0, 0, np.inf]]), r"finite.*\(1, 5\)"),
+        (np.zeros(6), "shape"),
+        (np.zeros((3, 6)), "shape"),
+        (np.zeros((2, 5)), "shape"),
+    ],
+)
+def test_bad_actions_raise_and_leave_every_sub_env_untouched(action, message):
+    env = PumaImpedanceVectorEnv(2, sensor_noise=True)
+    ref = PumaImpedanceVectorEnv(2, sensor_noise=True)
+    for e in (env, ref):
+        e.reset(seed=0)
+        e.step(np.full((2, 6), 10.0))
+    state = env.plant.state.copy()
+    steps = env.elapsed_steps
+    with pytest.raises(ValueError, match=message):
+        env.step(action)
+    np.testing.assert_array_equal(env.plant.state, state)
+    np.testing.assert_array_equal(env.elapsed_steps, steps)
+    np.testing.assert_array_equal(env.step(np.ones((2, 6)))[0], ref.step(np.ones((2, 6)))[0])
+
+
+def test_step_before_reset_and_bad_arguments():
+    env = PumaImpedanceVectorEnv(2)
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.zeros((2, 6)))
+    with pytest.raises(ValueError, match="num_envs"):
+        PumaImpedanceVectorEnv(0)
+    with pytest.raises(ValueError, match="autoreset_mode"):
+        PumaImpedanceVectorEnv(2, autoreset_mode="sometimes")
+    with pytest.raises(ValueError, match="num_threads"):
+        PumaImpedanceVectorEnv(2, num_threads=0)
+    with pytest.raises(ValueError, match="wall_stiffness"):  # the single env's validation
+        PumaImpedanceVectorEnv(2, wall_stiffness=-1.0)
+    with pytest.raises(ValueError, match="seed"):
+        env.reset(seed=[1, 2, 3])
+
+
+def test_same_seed_same_run_bit_for_bit_and_seeds_per_sub_env():
+    def run(seed):
+        env = PumaImpedanceVectorEnv(3, randomization=True, sensor_noise=True, max_episode_steps=40)
+        out = [env.reset(seed=seed)[0]]
+        rng = np.random.default_rng(7)
+        for _ in range(100):
+            out.append(env.step(rng.uniform(-30, 30, (3, 6)))[0])
+        return np.array(out), env
+
+    a, env_a = run(11)
+    b, _ = run(11)
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, run(12)[0])
+    assert env_a.np_random_seed == (11, 12, 13)
+    stiffness = [p.wall.stiffness for p in env_a.get_attr("plant_parameters")]
+    assert len(set(stiffness)) == 3  # every sub-env its own plant
+    # a list of seeds: sub-env i with seed s is the single env reset with s
+    env = PumaImpedanceVectorEnv(2, randomization=True)
+    env.reset(seed=[5, None])
+    single = gym.make(ENV_ID, randomization=True)
+    single.reset(seed=5)
+    assert env.plant_parameters[0].as_dict() == single.unwrapped.plant_parameters.as_dict()
+
+
+def test_partial_reset_and_disabled_autoreset():
+    env = PumaImpedanceVectorEnv(3, max_episode_steps=5, autoreset_mode="Disabled")
+    env.reset(seed=0)
+    for _ in range(5):
+        obs, _, _, truncated, _ = env.step(np.full((3, 6), 5.0))
+    assert truncated.all()
+    with pytest.raises(RuntimeError, match="DISABLED"):
+        env.step(np.zeros((3, 6)))
+    mask = np.array([True, False, True])
+    obs2, info = env.reset(options={"reset_mask": mask})
+    np.testing.assert_array_equal(obs2[1], obs[1])  # untouched
+    assert obs2[0, 0] == 0.0 and obs2[2, 0] == 0.0
+    np.testing.assert_array_equal(info["_q"], mask)
+    np.testing.assert_array_equal(info["_plant_parameters"], mask)
+    with pytest.raises(RuntimeError, match="DISABLED"):  # sub-env 1 still ended
+        env.step(np.zeros((3, 6)))
+    env.reset(options={"reset_mask": np.array([False, True, False])})
+    env.step(np.zeros((3, 6)))
+    np.testing.assert_array_equal(env.elapsed_steps, [1, 1, 1])
+
+
+def test_info_helpers():
+    env = PumaImpedanceVectorEnv(2)
+    env.reset(seed=0)
+    info = env.step(np.zeros((2, 6)))[4]
+    rows = info_row_dicts(info, 2)
+    single = gym.make(ENV_ID)
+    single.reset(seed=0)
+    expected = single.step(np.zeros(6))[4]
+    assert set(rows[0]) == set(expected)
+    assert isinstance(rows[1]["reward_position"], float)
+    np.testing.assert_allclose(rows[1]["x"], expected["x"], rtol=TOL, atol=TOL)
+    kept = select_info_rows(info, np.array([False, True]))
+    np.testing.assert_array_equal(kept["_voltage"], [False, True])
+    assert kept["termination_reason"][0] is None and np.all(kept["q"][0] == 0)
+
+
+def test_get_and_set_attr():
+    env = PumaImpedanceVectorEnv(2)
+    env.reset(seed=0)
+    assert env.get_attr("dt") == (1e-3, 1e-3)
+    assert len(env.get_attr("np_random")) == 2
+    env.set_attr("reward_weights", {"position": 1.0, "orientation": 0.0, "voltage": 0.0})
+    info = env.step(np.zeros((2, 6)))[4]
+    np.testing.assert_allclose(info["reward_position"], -info["position_error"])
+    with pytest.raises(AttributeError):
+        env.get_attr("no_such_attribute")
+    with pytest.raises(AttributeError):
+        env.set_attr("dt", 2e-3)
+
+
+def test_per_env_models_only_when_dynamics_are_randomized():
+    assert not PumaImpedanceVectorEnv(2).plant.per_env_models
+    wall_only = {"resistance": None, "inductance": None, "motor_constant": None, "link_mass": None}
+    assert not PumaImpedanceVectorEnv(2, randomization=wall_only).plant.per_env_models
+    assert PumaImpedanceVectorEnv(2, randomization=True).plant.per_env_models
+
+
+def test_rgb_array_render_one_frame_per_sub_env():
+    env = PumaImpedanceVectorEnv(2, render_mode="rgb_array")
+    env.reset(seed=0)
+    env.step(np.full((2, 6), 20.0))
+    frames = env.render()
+    assert len(frames) == 2 and frames[0].dtype == np.uint8 and frames[0].ndim == 3
+    env.close()
+
+
+# --- Stable-Baselines3 adaptor ------------------------------------------------------------------
+def test_sb3_adaptor_matches_dummy_vec_env():
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    kwargs = dict(randomization=True, sensor_noise=True, wall_position=0.5, max_penetration=0.021)
+    ours = PumaSB3VecEnv(3, seed=5, max_episode_steps=150, **kwargs)
+    dummy = DummyVecEnv([lambda: gym.make(ENV_ID, max_episode_steps=150, **kwargs) for _ in range(3)])
+    dummy.seed(5)
+    np.testing.assert_array_equal(ours.reset(), dummy.reset())
+    assert [set(i) for i in ours.reset_infos] == [set(i) for i in dummy.reset_infos]
+    rng = np.random.default_rng(1)
+    ended = 0
+    for _ in range(330):
+        actions = rng.uniform(-10, 10, (3, 6)).astype(np.float32) + np.float32([40, 0, 0, 0, 0, 0])
+        obs_a, rew_a, done_a, infos_a = ours.step(actions)
+        obs_b, rew_b, done_b, infos_b = dummy.step(actions)
+        np.testing.assert_allclose(obs_a, obs_b, rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(rew_a, rew_b, rtol=1e-6)
+        assert rew_a.dtype == rew_b.dtype and done_a.dtype == done_b.dtype
+        np.testing.assert_array_equal(done_a, done_b)
+        for i in range(3):
+            assert set(infos_a[i]) == set(infos_b[i])
+            assert infos_a[i]["TimeLimit.truncated"] == infos_b[i]["TimeLimit.truncated"]
+            if done_b[i]:
+                ended += 1
+                final_a, final_b = infos_a[i]["terminal_observation"], infos_b[i]["terminal_observation"]
+                np.testing.assert_allclose(final_a, final_b, rtol=1e-6)
+                assert infos_a[i]["termination_reason"] == infos_b[i]["termination_reason"]
+                assert set(ours.reset_infos[i]) == set(dummy.reset_infos[i])
+    assert ended >= 3
+
+
+def test_sb3_adaptor_interface_and_short_ppo_run():
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecCheckNan, VecMonitor
+
+    env = PumaSB3VecEnv(4, seed=0, max_episode_steps=64, info_keys=())
+    assert env.num_envs == 4 and env.observation_space.shape == (OBS_SIZE,)
+    assert env.get_attr("dt") == [1e-3] * 4 and env.get_attr("render_mode", indices=[1]) == [None]
+    assert env.env_is_wrapped(gym.wrappers.TimeLimit) == [True] * 4
+    assert env.env_is_wrapped(gym.wrappers.RecordEpisodeStatistics) == [False] * 4
+    assert env.env_method("get_wrapper_attr", "dt", indices=0) == [1e-3]
+    with pytest.raises(ValueError):
+        env.set_attr("reward_weights", {"position": 1.0}, indices=[0])
+    with pytest.raises(AttributeError):
+        env.env_method("no_such_method")
+    checked = VecMonitor(VecCheckNan(env, raise_exception=True))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model = PPO("MlpPolicy", checked, n_steps=32, batch_size=64, n_epochs=1, seed=0, device="cpu")
+        model.learn(256)
+    assert model.num_timesteps >= 256
+    obs = checked.reset()
+    _, _, dones, infos = checked.step(np.zeros((4, 6), dtype=np.float32))
+    assert obs.shape == (4, OBS_SIZE) and infos[0] == {"TimeLimit.truncated": False}
+    env.close()
+
+
+def test_batched_angle_wrap_is_math_remainder_exactly():
+    import math
+
+    from puma_impedance_env.vector_env import _ieee_remainder
+
+    x = np.concatenate([np.random.default_rng(0).uniform(-50, 50, 2000), np.arange(-9, 10) * math.pi, [0.0, 1e6]])
+    expected = [math.remainder(v, 2 * math.pi) for v in x]
+    np.testing.assert_array_equal(_ieee_remainder(x.reshape(-1, 1), 2 * math.pi).ravel(), expected)
