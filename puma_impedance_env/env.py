@@ -48,6 +48,9 @@ def _layout_index(layout: Sequence[tuple[str, int]]) -> dict[str, slice]:
 OBS_INDEX: dict[str, slice] = _layout_index(OBSERVATION_LAYOUT)
 OBS_SIZE = sum(size for _, size in OBSERVATION_LAYOUT)
 _TAU = 2.0 * math.pi
+# the clip ufunc itself (np.clip adds about 1.4 us of Python wrapping per call)
+_clip = getattr(getattr(np, "_core", getattr(np, "core", None)), "umath", None)
+_clip = getattr(_clip, "clip", None) or np.clip
 _INFO_VECTOR_NAMES = tuple(name for name, _ in OBSERVATION_LAYOUT[1:])
 assert OBSERVATION_LAYOUT[0] == ("time", 1) and all(size == 6 for _, size in OBSERVATION_LAYOUT[1:])
 _DESIRED_BLOCK = 4096
@@ -252,6 +255,8 @@ class PumaImpedanceEnv(gym.Env[np.ndarray, np.ndarray]):
         self._v_desired_flat = s[OBS_INDEX["x_d"].start : OBS_INDEX["ddx_d"].stop]
         self._v_target = s[OBS_INDEX["x_t"].start : OBS_INDEX["dx_t"].stop]
         self._v_pose6 = s[OBS_INDEX["x"]]
+        assert OBS_INDEX["x"].stop == OBS_INDEX["dx"].start
+        self._v_pose_and_rate = s[OBS_INDEX["x"].start : OBS_INDEX["dx"].stop]
         self._v_target6 = s[OBS_INDEX["x_t"]]
         self._err = np.zeros(6)
         self._twist = np.zeros(6)
@@ -295,14 +300,13 @@ class PumaImpedanceEnv(gym.Env[np.ndarray, np.ndarray]):
         a = np.asarray(action, dtype=np.float64)
         if a.shape != (6,):
             raise ValueError(f"action must have shape (6,) (one voltage per motor), got shape {a.shape}")
-        if not math.isfinite(float(np.dot(a, a))) and not np.all(np.isfinite(a)):
-            bad = np.flatnonzero(~np.isfinite(a)).tolist()
-            raise ValueError(f"action must be finite (volts), got {a.tolist()}: NaN or inf for motor index(es) {bad}")
+        values = a.tolist()
+        if not math.isfinite(sum(values)) and not all(map(math.isfinite, values)):
+            bad = [i for i, x in enumerate(values) if not math.isfinite(x)]
+            raise ValueError(f"action must be finite (volts), got {values}: NaN or inf for motor index(es) {bad}")
         plant = self.plant
         v_max = self.motor.v_max
-        u = self._u
-        np.minimum(a, v_max, out=u)
-        np.maximum(u, -v_max, out=u)
+        u = _clip(a, -v_max, v_max, out=self._u)
         saturated = u != a
 
         force_held = plant.force
@@ -358,27 +362,19 @@ class PumaImpedanceEnv(gym.Env[np.ndarray, np.ndarray]):
         s = self._signals
         s[0] = self._time
         s[self._state_slice] = plant.state
-        p = plant.tip_position
-        R = plant.tip_rotation
-        pose = self._v_pose
-        pose[:3] = p
-        r21, r22, r20, r10, r00 = R[2, 1], R[2, 2], R[2, 0], R[1, 0], R[0, 0]
+        px, py, pz = plant.tip_position.tolist()
+        (r00, _, _), (r10, _, _), (r20, r21, r22) = plant.tip_rotation.tolist()
         roll = math.atan2(r21, r22)
         pitch = math.atan2(-r20, math.sqrt(r21 * r21 + r22 * r22))
         yaw = math.atan2(r10, r00)
-        pose[3] = roll
-        pose[4] = pitch
-        pose[5] = yaw
-        twist = np.dot(plant.tip_jacobian(), plant.dq, out=self._twist)
-        wx, wy, wz = twist[3], twist[4], twist[5]
+        vx, vy, vz, wx, wy, wz = np.dot(plant.tip_jacobian(), plant.dq, out=self._twist).tolist()
         cy, sy = math.cos(yaw), math.sin(yaw)
-        cp = math.cos(pitch)
-        roll_rate = (cy * wx + sy * wy) / cp
-        dx = self._v_dx
-        dx[:3] = twist[:3]
-        dx[3] = roll_rate
-        dx[4] = -sy * wx + cy * wy
-        dx[5] = wz + math.sin(pitch) * roll_rate
+        roll_rate = (cy * wx + sy * wy) / math.cos(pitch)
+        # x and dx are adjacent in the layout: one write of the pose and its rate (E^-1 omega)
+        self._v_pose_and_rate[:] = (
+            px, py, pz, roll, pitch, yaw,
+            vx, vy, vz, roll_rate, cy * wy - sy * wx, wz + math.sin(pitch) * roll_rate,
+        )  # fmt: skip
         self._v_force[0] = plant.force
         row = self._steps - self._desired_block_start
         if 0 <= row < len(self._desired_table):

@@ -204,6 +204,7 @@ class ExponentialTrapezoid:
         self.dt, self.substeps, self.h = check_period(dt, substeps)
         self.work = np.zeros(_NWORK)
         self._q1p = np.zeros(12)
+        self._q1p_q, self._q1p_v = self._q1p[:6], self._q1p[6:]
         self._tau = np.zeros(6)
         self.meter = None
         """Optional :class:`~puma_impedance_env.plant.EnergyMeter` fed after every sub-step."""
@@ -218,6 +219,9 @@ class ExponentialTrapezoid:
 
     def step(self, u: np.ndarray) -> None:
         """Advance the plant by one control period with the held (saturated) voltage ``u`` (V)."""
+        if self.substeps == 1 and self.meter is None:
+            self._step_once(u)
+            return
         p = self.plant
         w = self.work
         y = p.state
@@ -248,6 +252,26 @@ class ExponentialTrapezoid:
                 contact = contact0 or p.force > 0.0
                 xdot1 = float(p.tip_jacobian()[0] @ y[6:12])
                 meter.accumulate(y_before, y, u, self.h, xdot0, xdot1, contact)
+
+    def _step_once(self, u: np.ndarray) -> None:
+        """:meth:`step` for one sub-step and no energy meter (the hot path, fewest Python calls)."""
+        p = self.plant
+        w = self.work
+        y = p.state
+        q, v = p.q, p.dq
+        tau = self._tau
+        q1p, v1p = self._q1p_q, self._q1p_v
+        w[_U] = u
+        w[:18] = y
+        w[_F0] = p.contact_torque
+        np.dot(self._T0, w, out=tau)
+        w[_A0] = pin.aba(p.model_implicit, p.data_implicit, q, v, tau)
+        np.dot(self._P, w, out=self._q1p)
+        w[_F1] = p.update_contact(q1p, v1p)
+        np.dot(self._T1, w, out=tau)
+        w[_A1] = pin.aba(p.model, p.data, q1p, v1p, tau)
+        np.dot(self._Y, w, out=y)
+        p.update_contact(q, v)
 
     def step_reference(self, state: np.ndarray, u: np.ndarray, force: Callable[[np.ndarray, np.ndarray], np.ndarray]) -> np.ndarray:
         """The same scheme written term by term (slow; used by the tests to check :meth:`step`).

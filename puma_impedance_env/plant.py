@@ -178,12 +178,12 @@ class ElectromechanicalPlant:
         Hot path: one Pinocchio call (joint Jacobians, which include the placements),
         plus one to read the tip Jacobian while in contact.
         """
-        data = self.kinematics_data
-        pin.computeJointJacobians(self.model, data, q)
+        pin.computeJointJacobians(self.model, self.kinematics_data, q)
         if self._fast_tip:
             x = self._tip_translation[0]
         else:
-            self._kinematics(q)
+            if not self._joint_frame:
+                pin.updateFramePlacement(self.model, self.kinematics_data, self.ee_frame)
             x = self.tip_position[0]
         wall = self.wall
         penetration = x - wall.position
