@@ -1,6 +1,7 @@
 """Residual reinforcement learning on top of the classical controllers (Stable-Baselines3).
 
 * :class:`ResidualWrapper` -- the agent's env: ``base(s) + scale * a`` at 1 kHz, agent at 1 kHz / ``action_repeat``;
+* :class:`ResidualVecEnv` -- N of those envs as one SB3 ``VecEnv`` over the batched env (one base call per step);
 * :class:`ResidualPolicy` -- a trained agent plus its base as one 1 kHz SB3-shaped policy;
 * :class:`AgentObservation` -- the agent's scaled observation;
 * :mod:`agents.policies` -- SB3 policies with a zero-initialized output layer;
@@ -15,10 +16,11 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-__all__ = ["ResidualWrapper", "ResidualPolicy", "ResidualAction", "AgentObservation", "make_base"]
+__all__ = ["ResidualWrapper", "ResidualVecEnv", "ResidualPolicy", "ResidualAction", "AgentObservation", "make_base"]
 
 _LAZY = {
     "ResidualWrapper": "agents.residual",
+    "ResidualVecEnv": "agents.residual_vec",
     "ResidualPolicy": "agents.residual",
     "ResidualAction": "agents.residual",
     "make_base": "agents.residual",

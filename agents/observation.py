@@ -8,6 +8,11 @@ controller's own command and the task's phase.  Every block is divided by the sc
 in :data:`AGENT_OBSERVATION_SCALES` and the result is clipped to
 ``[-OBSERVATION_CLIP, OBSERVATION_CLIP]``.
 
+``base_voltage`` is the command the base sent with the voltages that led to this
+observation (so the base runs once per env step, on the observation its command is
+for, and a batch of envs needs one base call per step); the agent sees the base's
+reaction to its residual one step late, as it sees everything else.
+
 | Block | Size | Signal | Scale |
 |---|---|---|---|
 | ``position_error`` | 3 | ``p_t - p`` (target impedance minus end effector) | 0.01 m |
@@ -18,7 +23,7 @@ in :data:`AGENT_OBSERVATION_SCALES` and the result is clipped to
 | ``joint_velocity`` | 6 | ``q'`` | 5 rad/s |
 | ``force`` | 1 | measured contact force ``f`` | 50 N |
 | ``current`` | 6 | measured armature currents | 10 A |
-| ``base_voltage`` | 6 | the base controller's command on this observation (0 without a base) | ``v_max`` |
+| ``base_voltage`` | 6 | the base controller's command applied at the last env step (0 after a reset and without a base) | ``v_max`` |
 | ``previous_action`` | 6 | the agent's previous action (0 after a reset) | 1 |
 | ``phase`` | 2 | ``sin, cos`` of ``2 pi t / T`` (``T`` the circle's period) | 1 |
 """
@@ -89,31 +94,48 @@ class AgentObservation:
         )
 
     def build(self, observation: np.ndarray, base_voltage: np.ndarray, previous_action: np.ndarray) -> np.ndarray:
-        """The agent's observation, float32 ``(size,)``.
+        """The agent's observation, float32 ``(size,)`` (:meth:`build_batch` of one row: the same numbers).
 
         :param observation: the env's observation (67,).
-        :param base_voltage: the base controller's command on it (6,) volts (zeros without a base).
+        :param base_voltage: the base's command applied at the last env step (6,) volts (zeros after
+            a reset and without a base).
         :param previous_action: the agent's previous action (6,) in ``[-1, 1]``.
         """
+        return self.build_batch(
+            np.asarray(observation)[None], np.asarray(base_voltage)[None], np.asarray(previous_action)[None]
+        )[0]
+
+    def build_batch(self, observation: np.ndarray, base_voltage: np.ndarray, previous_action: np.ndarray) -> np.ndarray:
+        """The agent's observations of a batch of envs, float32 ``(B, size)``.
+
+        :param observation: the envs' observations (B, 67).
+        :param base_voltage: the base's commands applied at their last env step (B, 6) volts.
+        :param previous_action: the agent's previous actions (B, 6) in ``[-1, 1]``.
+        """
         obs = np.asarray(observation, dtype=np.float64)
+        if obs.ndim != 2:
+            raise ValueError(f"build_batch takes observations of shape (B, 67), got {obs.shape}")
+        batch = obs.shape[0]
         i = self.env_index
-        x, dx, x_t, dx_t = obs[i["x"]], obs[i["dx"]], obs[i["x_t"]], obs[i["dx_t"]]
+        x, dx, x_t, dx_t = obs[:, i["x"]], obs[:, i["dx"]], obs[:, i["x_t"]], obs[:, i["dx_t"]]
         error = x_t - x
-        error[3:] = wrap_angles(error[3:])
-        rate = dx_t - dx
-        phase = self.angular_frequency * float(obs[i["time"]][0])
+        error[:, 3:] = wrap_angles(error[:, 3:])
+        phase = self.angular_frequency * obs[:, i["time"].start]
+        force = i["f_ext"].start
         raw = np.concatenate(
             [
                 error,
-                rate,
-                dx[:3],
-                obs[i["dq"]],
-                obs[i["f_ext"]][:1],
-                obs[i["current"]],
-                np.asarray(base_voltage, dtype=np.float64),
-                np.asarray(previous_action, dtype=np.float64),
-                (math.sin(phase), math.cos(phase)),
-            ]
+                dx_t - dx,
+                dx[:, :3],
+                obs[:, i["dq"]],
+                obs[:, force : force + 1],
+                obs[:, i["current"]],
+                np.broadcast_to(np.asarray(base_voltage, dtype=np.float64), (batch, 6)),
+                np.broadcast_to(np.asarray(previous_action, dtype=np.float64), (batch, 6)),
+                np.sin(phase)[:, None],
+                np.cos(phase)[:, None],
+            ],
+            axis=1,
         )
         scaled = raw * self._inverse_scale
         return np.clip(scaled, -OBSERVATION_CLIP, OBSERVATION_CLIP).astype(np.float32)

@@ -9,10 +9,17 @@ With ``a = 0`` the executed run is exactly the base controller's.
 * :class:`ResidualWrapper` is the training-side view (a ``gymnasium.Wrapper``: one
   agent step = ``action_repeat`` env steps, rewards summed);
 * :class:`ResidualPolicy` is the deployment-side view (an SB3-shaped 1 kHz policy on
-  the bare env, usable with :func:`puma_impedance_env.evaluation.run_episode`).
+  the bare env, usable with :func:`puma_impedance_env.evaluation.run_episode`);
+* :class:`agents.residual_vec.ResidualVecEnv` is the wrapper's semantics for a batch of
+  envs (an SB3 ``VecEnv`` over the batched env, one base call per step for all of them).
 
-Both go through :class:`ResidualAction` and
+All go through :class:`ResidualAction` and
 :class:`~agents.observation.AgentObservation`, so they execute the same voltages.
+
+The base is called exactly once per env step, at its start, on the observation its
+command is for (the first call of an episode with ``episode_start=True``), and never
+otherwise; the agent observation's ``base_voltage`` block is the base command applied
+at the last env step (zeros right after a reset).
 """
 
 from __future__ import annotations
@@ -29,6 +36,7 @@ __all__ = [
     "BASE_NAMES",
     "DEFAULT_ACTION_REPEAT",
     "DEFAULT_RESIDUAL_SCALE",
+    "base_command",
     "make_base",
     "ResidualAction",
     "ResidualWrapper",
@@ -100,19 +108,25 @@ class ResidualAction:
         self.scale.setflags(write=False)
 
     @staticmethod
-    def check(action: Any) -> np.ndarray:
-        """The agent's action as float64 (6,) clipped to ``[-1, 1]``; ``ValueError`` if malformed."""
+    def check(action: Any, num_envs: int | None = None) -> np.ndarray:
+        """The agent's action as float64 (6,) clipped to ``[-1, 1]``; ``ValueError`` if malformed.
+
+        :param action: one action (6 entries), or with ``num_envs`` one per env.
+        :param num_envs: check a batch of actions, returned as (num_envs, 6).
+        """
+        shape = (6,) if num_envs is None else (int(num_envs), 6)
         a = np.asarray(action, dtype=np.float64)
-        if a.shape != (6,):
-            a = a.reshape(-1) if a.size == 6 else a
-        if a.shape != (6,):
-            raise ValueError(f"residual action must have 6 entries (one per motor), got shape {np.shape(action)}")
+        if a.shape != shape and a.size == 6 * (num_envs or 1):
+            a = a.reshape(shape)
+        if a.shape != shape:
+            per = "" if num_envs is None else f" for each of {num_envs} envs"
+            raise ValueError(f"residual action must have 6 entries (one per motor){per}, got shape {np.shape(action)}")
         if not np.all(np.isfinite(a)):
             raise ValueError(f"residual action must be finite, got {a.tolist()}")
         return np.clip(a, -1.0, 1.0)
 
     def command(self, base_voltage: np.ndarray | None, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(executed float32 voltages, saturated flags)`` for a checked action.
+        """``(executed float32 voltages, saturated flags)`` for a checked action (or a batch: (N, 6) each).
 
         ``saturated`` flags the motors whose ``base + scale * a`` exceeded the rail (the
         amplifier's saturation, as the env reports it for a bare controller).
@@ -140,29 +154,43 @@ def _restart(base: "BasePolicy | None") -> None:
         base.reset()
 
 
-def _base_voltage(base: "BasePolicy | None", observation: np.ndarray, start: bool) -> np.ndarray | None:
+def base_command(base: "BasePolicy | None", observation: np.ndarray, episode_start: np.ndarray) -> np.ndarray | None:
+    """The base's command for ``observation`` (one (67,) or a batch (N, 67)), ``None`` without a base.
+
+    Advances the base by one control period (call it once per env step).
+
+    :param episode_start: bool (1,) or (N,): the rows whose episode starts with this observation.
+    """
     if base is None:
         return None
-    action, _ = base.predict(observation, episode_start=np.array([start]), deterministic=True)
+    action, _ = base.predict(observation, episode_start=episode_start, deterministic=True)
     return np.asarray(action)
+
+
+def _applied(command: np.ndarray | None, shape: tuple[int, ...]) -> np.ndarray:
+    """A base command as float64 (zeros for no base), as the agent observation's ``base_voltage`` block."""
+    return np.zeros(shape) if command is None else np.asarray(command, dtype=np.float64)
 
 
 class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Residual RL interface: the agent corrects a base controller's voltages.
 
-    Every env step the base runs on the current observation and the env receives
+    Every env step the base runs on the current observation (at the start of the
+    step; see the module doc) and the env receives
     ``clip(base + scale * a, -v_max, v_max)``; the agent's action ``a`` (in
     ``Box(-1, 1, (6,))``) is held for ``action_repeat`` env steps and the agent's reward
     is the sum of their rewards.  Without a base the env receives ``clip(scale * a)``
     and ``scale`` defaults to ``v_max`` (the whole voltage range).  The observation is
-    :class:`~agents.observation.AgentObservation` (scaled float32, 42 entries); the
-    env's own observation of the last step is in ``info["env_observation"]``.
+    :class:`~agents.observation.AgentObservation` (scaled float32, 42 entries; its
+    ``base_voltage`` block is the base command of the last env step, zeros after a
+    reset); the env's own observation of the last step is in ``info["env_observation"]``.
 
     ``info`` is the last env step's, with: ``reward_position``/``_orientation``/
     ``_voltage`` summed over the agent step; ``episode_`` + those terms summed since the
     reset; ``episode_mean_position_error`` (m); ``base_voltage`` (the base's command of
-    the last step, V); ``residual`` (``scale * a``, V); ``saturated`` (the rail clipped
-    ``base + scale * a``); ``env_steps`` (steps taken in this agent step).
+    the last step, V, zeros in the reset info); ``residual`` (``scale * a``, V);
+    ``saturated`` (the rail clipped ``base + scale * a``); ``env_steps`` (steps taken
+    in this agent step).
 
     :param env: a ``PumaImpedance-v0`` env (``gym.make``), with its time limit.
     :param base: ``"fs"``, ``"voltage"``, ``None``/``"none"`` or a policy object (see :func:`make_base`).
@@ -189,7 +217,8 @@ class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.observer = AgentObservation(env)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
         self.observation_space = self.observer.space
-        self._base_voltage: np.ndarray | None = None
+        self._obs: np.ndarray = np.zeros(0)
+        self._start = np.ones(1, dtype=bool)
         self._previous = np.zeros(6)
         self._episode: dict[str, float] = {}
         self._episode_steps = 0
@@ -197,13 +226,14 @@ class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         obs, info = self.env.reset(seed=seed, options=options)
         _restart(self.base)
-        self._base_voltage = _base_voltage(self.base, obs, start=True)
+        self._obs = obs
+        self._start = np.ones(1, dtype=bool)
         self._previous = np.zeros(6)
         self._episode = {f"episode_{k}": 0.0 for k in REWARD_TERMS}
         self._episode["episode_position_error_sum"] = 0.0
         self._episode_steps = 0
-        info = dict(info, env_observation=obs, base_voltage=self._voltage_or_zero())
-        return self.observer.build(obs, self._voltage_or_zero(), self._previous), info
+        info = dict(info, env_observation=obs, base_voltage=np.zeros(6))
+        return self.observer.build(obs, np.zeros(6), self._previous), info
 
     def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
         if not self._episode:
@@ -216,16 +246,19 @@ class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         obs: np.ndarray = np.zeros(0)
         info: dict[str, Any] = {}
         saturated = np.zeros(6, dtype=bool)
+        applied = np.zeros(6)
         while steps < self.action_repeat and not (terminated or truncated):
-            command, saturated = self.mapping.command(self._base_voltage, a)
-            applied_base = self._voltage_or_zero()
+            base = base_command(self.base, self._obs, self._start)
+            self._start = np.zeros(1, dtype=bool)
+            command, saturated = self.mapping.command(base, a)
+            applied = _applied(base, (6,))
             obs, reward, terminated, truncated, info = self.env.step(command)
+            self._obs = obs
             steps += 1
             total += float(reward)
             for k in REWARD_TERMS:
                 sums[k] += info[k]
             self._episode["episode_position_error_sum"] += info["position_error"]
-            self._base_voltage = _base_voltage(self.base, obs, start=False)
         self._episode_steps += steps
         for k in REWARD_TERMS:
             self._episode[f"episode_{k}"] += sums[k]
@@ -234,16 +267,13 @@ class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         info.update(sums)
         info.update({k: v for k, v in self._episode.items() if k != "episode_position_error_sum"})
         info["episode_mean_position_error"] = self._episode["episode_position_error_sum"] / self._episode_steps
-        info["base_voltage"] = applied_base
+        info["base_voltage"] = applied
         info["residual"] = self.scale * a
         info["saturated"] = saturated
         info["env_steps"] = steps
         info["env_observation"] = obs
-        agent_obs = self.observer.build(obs, self._voltage_or_zero(), a)
+        agent_obs = self.observer.build(obs, applied, a)
         return agent_obs, total, bool(terminated), bool(truncated), info
-
-    def _voltage_or_zero(self) -> np.ndarray:
-        return np.zeros(6) if self._base_voltage is None else np.asarray(self._base_voltage, np.float64)
 
 
 class AgentModel(Protocol):
@@ -254,8 +284,9 @@ class ResidualPolicy:
     """A trained residual agent plus its base as one SB3-shaped 1 kHz policy on the bare env.
 
     ``predict`` is called once per env step (like the classical controllers): the base
-    runs every call; every ``action_repeat`` calls the agent sees the
-    :class:`~agents.observation.AgentObservation` and picks a new residual, held in
+    runs every call, on that call's observation; every ``action_repeat`` calls the agent
+    sees the :class:`~agents.observation.AgentObservation` (with the base command of the
+    previous call, zeros at an episode's first call) and picks a new residual, held in
     between.  The voltages are those :class:`ResidualWrapper` would execute, so
     ``run_episode(env, ResidualPolicy(...))`` reproduces a wrapped rollout step for step.
     Single observations only (67,).
@@ -285,15 +316,14 @@ class ResidualPolicy:
         self.deterministic = bool(deterministic)
         self.observation_space = env.observation_space
         self.action_space = env.unwrapped.action_space
-        self._count = 0
-        self._action = np.zeros(6)
-        self._previous = np.zeros(6)
+        self.reset()
 
     def reset(self) -> None:
         """Forget the episode: the next call starts a new one."""
         self._count = 0
         self._action = np.zeros(6)
         self._previous = np.zeros(6)
+        self._applied = np.zeros(6)
         _restart(self.base)
 
     def predict(
@@ -305,16 +335,17 @@ class ResidualPolicy:
         start = bool(np.asarray(episode_start).reshape(-1)[0]) if episode_start is not None else obs[0] == 0.0
         if start:
             self.reset()
-        base_voltage = _base_voltage(self.base, obs, start=start)
         if self._count % self.action_repeat == 0:
             if self.agent is None:
                 self._action = np.zeros(6)
             else:
-                agent_obs = self.observer.build(obs, np.zeros(6) if base_voltage is None else base_voltage, self._previous)
+                agent_obs = self.observer.build(obs, self._applied, self._previous)
                 raw, _ = self.agent.predict(agent_obs, deterministic=self.deterministic)
                 self._action = self.mapping.check(raw)
             self._previous = self._action
         self._count += 1
-        command, _ = self.mapping.command(base_voltage, self._action)
+        base = base_command(self.base, obs, np.array([start]))
+        self._applied = _applied(base, (6,))
+        command, _ = self.mapping.command(base, self._action)
         return command, state
 

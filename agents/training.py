@@ -7,7 +7,8 @@ A run directory holds:
 * ``checkpoints/model_<steps>_steps.zip``; ``best/best_model.zip`` (best evaluation);
 * ``eval/evaluations.npz`` (the ``EvalCallback`` log: the learning curve on held-out
   seeds, including a point at step 0, i.e. the untrained agent = the base alone);
-* ``monitor/*.monitor.csv`` (training episodes with the reward terms);
+* ``monitor/*.monitor.csv`` (training episodes with the reward terms: one file per env with
+  ``vec_env="dummy"``/``"subproc"``, one ``batched.monitor.csv`` for all envs with ``"batched"``);
 * ``tb/`` with ``tensorboard=True``.
 """
 
@@ -27,7 +28,20 @@ from .envs import EVAL_CALLBACK_SEED, condition_kwargs, make_residual_env, SeedC
 from .hyperparams import ALGORITHMS, load_hyperparams
 from .residual import BASE_NAMES
 
-__all__ = ["TrainConfig", "TrainResult", "RunInfo", "train", "load_run", "algorithm_class", "DEFAULT_INFO_KEYWORDS"]
+__all__ = [
+    "TrainConfig",
+    "TrainResult",
+    "RunInfo",
+    "train",
+    "load_run",
+    "algorithm_class",
+    "make_training_env",
+    "DEFAULT_INFO_KEYWORDS",
+    "VEC_ENVS",
+]
+
+#: ways to run several training envs (``TrainConfig.vec_env``).
+VEC_ENVS: tuple[str, ...] = ("batched", "dummy", "subproc")
 
 #: ``Monitor`` columns when the hyperparameters give no ``monitor_kwargs``.
 DEFAULT_INFO_KEYWORDS: tuple[str, ...] = (
@@ -58,7 +72,10 @@ class TrainConfig:
     :param timesteps: budget in agent steps; ``None``: the hyperparameters' ``n_timesteps``.
     :param seed: seed of the model and of the training envs (``seed + i`` for env ``i``).
     :param n_envs: training envs; ``None``: the hyperparameters' ``n_envs``.
-    :param vec_env: ``"dummy"`` (in process) or ``"subproc"`` (one process per env).
+    :param vec_env: ``"batched"`` (:class:`~agents.residual_vec.ResidualVecEnv`: all envs in one batched
+        env and one batched base, in process), ``"dummy"`` (SB3's ``DummyVecEnv`` of wrappers, in process)
+        or ``"subproc"`` (one process per env); ``None``: ``"batched"`` with more than one env, else ``"dummy"``.
+        They train on the same envs (same seeds, same transitions).
     :param randomize: train (and run the ``EvalCallback``) under domain randomization and sensor noise.
     :param scale: residual authority (V); ``None``: the hyperparameters' for a base, ``v_max`` for pure RL.
     :param action_repeat: env steps per agent step; ``None``: the hyperparameters' (default 10).
@@ -79,7 +96,7 @@ class TrainConfig:
     timesteps: int | None = None
     seed: int = 0
     n_envs: int | None = None
-    vec_env: str = "dummy"
+    vec_env: str | None = None
     randomize: bool = False
     scale: float | None = None
     action_repeat: int | None = None
@@ -99,8 +116,8 @@ class TrainConfig:
             raise ValueError(f"algo must be one of {ALGORITHMS}, got {self.algo!r}")
         if self.base not in BASE_NAMES:
             raise ValueError(f"base must be one of {BASE_NAMES}, got {self.base!r}")
-        if self.vec_env not in ("dummy", "subproc"):
-            raise ValueError(f"vec_env must be 'dummy' or 'subproc', got {self.vec_env!r}")
+        if self.vec_env is not None and self.vec_env not in VEC_ENVS:
+            raise ValueError(f"vec_env must be one of {VEC_ENVS} or None, got {self.vec_env!r}")
         for name in ("timesteps", "n_envs", "action_repeat"):
             value = getattr(self, name)
             if value is not None and (int(value) != value or value < 1):
@@ -169,6 +186,49 @@ class TrainResult:
     model: Any = None
 
 
+def make_training_env(
+    vec_env: str,
+    n_envs: int,
+    seed: int,
+    wrapper_kwargs: dict[str, Any],
+    env_kwargs: dict[str, Any],
+    monitor_dir: Path,
+    monitor_kwargs: dict[str, Any],
+) -> Any:
+    """The training ``VecEnv``: ``n_envs`` residual envs seeded ``seed + i``, with episode logging in ``monitor_dir``.
+
+    ``"batched"``: :class:`~agents.residual_vec.ResidualVecEnv` under a ``VecMonitor``
+    (one ``batched.monitor.csv``, the same columns as the per-env files); ``"dummy"`` /
+    ``"subproc"``: SB3's ``make_vec_env`` of :class:`~agents.residual.ResidualWrapper` s,
+    each under a ``Monitor`` (``<i>.monitor.csv``).
+
+    :param vec_env: one of :data:`VEC_ENVS`.
+    :param monitor_kwargs: keyword arguments of SB3's ``Monitor`` (``"batched"``: only ``info_keywords``).
+    """
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
+
+    if vec_env == "batched":
+        from .residual_vec import ResidualVecEnv
+
+        unsupported = sorted(set(monitor_kwargs) - {"info_keywords", "allow_early_resets"})
+        if unsupported:
+            raise ValueError(f"vec_env='batched' logs through VecMonitor, which has no {unsupported}: use 'dummy'")
+        monitor_dir.mkdir(parents=True, exist_ok=True)
+        batched = ResidualVecEnv(n_envs, seed=seed, **wrapper_kwargs, **env_kwargs)
+        return VecMonitor(batched, str(monitor_dir / "batched"), tuple(monitor_kwargs.get("info_keywords", ())))
+    if vec_env not in VEC_ENVS:
+        raise ValueError(f"vec_env must be one of {VEC_ENVS}, got {vec_env!r}")
+    return make_vec_env(
+        partial(make_residual_env, wrapper_kwargs, env_kwargs),
+        n_envs=n_envs,
+        seed=seed,
+        vec_env_cls=SubprocVecEnv if vec_env == "subproc" and n_envs > 1 else DummyVecEnv,
+        monitor_dir=str(monitor_dir),
+        monitor_kwargs=monitor_kwargs,
+    )
+
+
 def _eval_env(wrapper_kwargs: dict[str, Any], env_kwargs: dict[str, Any], seeds: list[int]) -> Any:
     from stable_baselines3.common.monitor import Monitor
 
@@ -195,8 +255,7 @@ def train(config: TrainConfig) -> TrainResult:
     """
     import torch
     from stable_baselines3.common.callbacks import CheckpointCallback
-    from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+    from stable_baselines3.common.vec_env import DummyVecEnv
 
     torch.set_num_threads(config.torch_threads)
     hp = load_hyperparams(config.algo, config.hyperparams)
@@ -216,15 +275,8 @@ def train(config: TrainConfig) -> TrainResult:
     out.mkdir(parents=True, exist_ok=True)
     monitor_kwargs = hp.monitor_kwargs or {"info_keywords": DEFAULT_INFO_KEYWORDS}
 
-    vec_cls = SubprocVecEnv if config.vec_env == "subproc" and n_envs > 1 else DummyVecEnv
-    env = make_vec_env(
-        partial(make_residual_env, wrapper_kwargs, env_kwargs),
-        n_envs=n_envs,
-        seed=config.seed,
-        vec_env_cls=vec_cls,
-        monitor_dir=str(out / "monitor"),
-        monitor_kwargs=monitor_kwargs,
-    )
+    vec_env = config.vec_env or ("batched" if n_envs > 1 else "dummy")
+    env = make_training_env(vec_env, n_envs, config.seed, wrapper_kwargs, env_kwargs, out / "monitor", monitor_kwargs)
     n_eval = config.eval_episodes if config.randomize else 1
     eval_seeds = [EVAL_CALLBACK_SEED + j for j in range(n_eval)]
     eval_env = DummyVecEnv([partial(_eval_env, wrapper_kwargs, env_kwargs, eval_seeds)])

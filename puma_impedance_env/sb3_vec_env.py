@@ -12,6 +12,10 @@ and presents the results as :class:`~stable_baselines3.common.vec_env.DummyVecEn
 terminal observation in ``infos[i]["terminal_observation"]``,
 ``infos[i]["TimeLimit.truncated"]``, the reset info of a new episode in
 ``reset_infos[i]``, float32 rewards, and seeds ``seed + i``.
+
+:class:`BatchedVecEnvBase` holds what such adaptors share (attributes, methods,
+rendering); :class:`agents.residual_vec.ResidualVecEnv` is the other one (the residual
+agents' interface).
 """
 
 from __future__ import annotations
@@ -25,10 +29,75 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from .vector_env import PumaImpedanceVectorEnv, info_row_dicts
 
-__all__ = ["PumaSB3VecEnv"]
+__all__ = ["BatchedVecEnvBase", "PumaSB3VecEnv"]
 
 
-class PumaSB3VecEnv(VecEnv):
+class BatchedVecEnvBase(VecEnv):
+    """What the SB3 ``VecEnv`` s over one :class:`~puma_impedance_env.vector_env.PumaImpedanceVectorEnv` share.
+
+    Subclasses set ``self.venv`` (the batched env) before calling ``VecEnv.__init__``
+    and implement ``reset``, ``step_async`` and ``step_wait``; this class answers the
+    attribute, method, wrapper and rendering queries for the sub-envs.
+    """
+
+    venv: PumaImpedanceVectorEnv
+    #: methods of the batched env that :meth:`env_method` refuses (they would bypass the adaptor)
+    _PRIVATE_METHODS = ("reset", "step", "close")
+
+    def close(self) -> None:
+        self.venv.close()
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        if self.render_mode != "rgb_array":
+            return [None] * self.num_envs
+        return list(self.venv.render() or ())
+
+    def get_attr(self, attr_name: str, indices: int | Iterable[int] | None = None) -> list[Any]:
+        """Attribute of the sub-envs (see :meth:`PumaImpedanceVectorEnv.get_attr`); the spaces are the sub-envs'."""
+        idx = list(self._get_indices(indices))
+        if attr_name in ("observation_space", "action_space"):
+            return [getattr(self, attr_name) for _ in idx]
+        values = self.venv.get_attr(attr_name)
+        return [values[i] for i in idx]
+
+    def set_attr(self, attr_name: str, value: Any, indices: int | Iterable[int] | None = None) -> None:
+        """Set a shared attribute of all sub-envs (the batch shares its parameters).
+
+        :raises ValueError: if ``indices`` selects only some sub-envs.
+        """
+        if sorted(self._get_indices(indices)) != list(range(self.num_envs)):
+            raise ValueError(f"{type(self).__name__}.set_attr: the sub-envs share their parameters; set them for all")
+        self.venv.set_attr(attr_name, value)
+
+    def env_method(
+        self, method_name: str, *method_args: Any, indices: int | Iterable[int] | None = None, **method_kwargs: Any
+    ) -> list[Any]:
+        """``render`` (one frame per sub-env), ``get_wrapper_attr`` (as :meth:`get_attr`), or a method of the batch.
+
+        Other names call the vector env's method once (for all sub-envs) and repeat its
+        result; ``reset``, ``step`` and ``close`` are refused (use the ``VecEnv``'s own).
+        """
+        idx = list(self._get_indices(indices))
+        if method_name == "render":
+            frames = self.venv.render()
+            return [None if frames is None else frames[i] for i in idx]
+        if method_name == "get_wrapper_attr":
+            return self.get_attr(*method_args, indices=idx)
+        method = getattr(self.venv, method_name, None)
+        if not callable(method) or method_name.startswith("_") or method_name in self._PRIVATE_METHODS:
+            raise AttributeError(f"{type(self).__name__} has no sub-env method {method_name!r}")
+        result = method(*method_args, **method_kwargs)
+        return [result for _ in idx]
+
+    def env_is_wrapped(
+        self, wrapper_class: type[gym.Wrapper], indices: int | Iterable[int] | None = None
+    ) -> list[bool]:
+        """No gym wrappers; the built-in truncation counts as :class:`~gymnasium.wrappers.TimeLimit`."""
+        wrapped = issubclass(wrapper_class, gym.wrappers.TimeLimit) and self.venv.max_episode_steps is not None
+        return [wrapped for _ in self._get_indices(indices)]
+
+
+class PumaSB3VecEnv(BatchedVecEnvBase):
     """N sub-envs of ``PumaImpedance-v0`` behind Stable-Baselines3's ``VecEnv`` interface.
 
     :param num_envs: number of sub-envs ``N``.
@@ -93,51 +162,3 @@ class PumaSB3VecEnv(VecEnv):
         for row, late in zip(infos, (truncated & ~terminated).tolist()):
             row["TimeLimit.truncated"] = late
         return obs, reward.astype(np.float32), dones, infos
-
-    def close(self) -> None:
-        self.venv.close()
-
-    def get_images(self) -> Sequence[np.ndarray | None]:
-        if self.render_mode != "rgb_array":
-            return [None] * self.num_envs
-        return list(self.venv.render() or ())
-
-    def get_attr(self, attr_name: str, indices: int | Iterable[int] | None = None) -> list[Any]:
-        """Attribute of the sub-envs (see :meth:`PumaImpedanceVectorEnv.get_attr`)."""
-        values = self.venv.get_attr(attr_name)
-        return [values[i] for i in self._get_indices(indices)]
-
-    def set_attr(self, attr_name: str, value: Any, indices: int | Iterable[int] | None = None) -> None:
-        """Set a shared attribute of all sub-envs (the batch shares its parameters).
-
-        :raises ValueError: if ``indices`` selects only some sub-envs.
-        """
-        if sorted(self._get_indices(indices)) != list(range(self.num_envs)):
-            raise ValueError("PumaSB3VecEnv.set_attr: the sub-envs share their parameters; set them for all")
-        self.venv.set_attr(attr_name, value)
-
-    def env_method(
-        self, method_name: str, *method_args: Any, indices: int | Iterable[int] | None = None, **method_kwargs: Any
-    ) -> list[Any]:
-        """``render`` (one frame per sub-env), ``get_wrapper_attr`` (as :meth:`get_attr`), or a method of the batch.
-
-        Other names call the vector env's method once (for all sub-envs) and repeat its result.
-        """
-        idx = list(self._get_indices(indices))
-        if method_name == "render":
-            frames = self.venv.render()
-            return [None if frames is None else frames[i] for i in idx]
-        if method_name == "get_wrapper_attr":
-            return self.get_attr(*method_args, indices=idx)
-        method = getattr(self.venv, method_name, None)
-        if not callable(method) or method_name.startswith("_"):
-            raise AttributeError(f"PumaSB3VecEnv has no sub-env method {method_name!r}")
-        result = method(*method_args, **method_kwargs)
-        return [result for _ in idx]
-
-    def env_is_wrapped(
-        self, wrapper_class: type[gym.Wrapper], indices: int | Iterable[int] | None = None
-    ) -> list[bool]:
-        """No gym wrappers; the built-in truncation counts as :class:`~gymnasium.wrappers.TimeLimit`."""
-        wrapped = issubclass(wrapper_class, gym.wrappers.TimeLimit) and self.venv.max_episode_steps is not None
-        return [wrapped for _ in self._get_indices(indices)]

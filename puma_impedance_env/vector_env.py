@@ -173,6 +173,19 @@ class PumaImpedanceVectorEnv(VectorEnv):
     * ``DISABLED``: no autoreset; reset ended sub-envs with
       ``reset(options={"reset_mask": mask})`` before stepping them again.
 
+    ## Holding sub-envs
+
+    ``step(actions, hold=mask)`` (bool (N,)) leaves the sub-envs of ``mask`` where they
+    are: their plant state and contact, step counter and clock, target impedance and
+    sensor-noise stream stay exactly as they were (they continue later as if the call
+    had not happened), their actions are ignored, and the call returns for them the
+    same observation, reward 0, ``terminated = truncated = False`` and an info without
+    the step's keys (``voltage``, the reward terms, ...).  A held sub-env keeps a
+    pending autoreset (``NEXT_STEP``) and may be an ended one (``DISABLED``).  The other
+    sub-envs are stepped as without ``hold``, bit for bit.  Used to step a batch whose
+    sub-envs need different numbers of steps (the residual agents' action repeat,
+    :class:`agents.residual_vec.ResidualVecEnv`).  Not with ``track_energy``.
+
     ## Info
 
     A dict of arrays with a leading axis of size N and a boolean mask ``info["_key"]``
@@ -455,26 +468,31 @@ class PumaImpedanceVectorEnv(VectorEnv):
         self._add_reset_info(info, rows)
         return self._signals.astype(np.float32), info
 
-    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        """Advance every sub-env one control period (see the class doc for autoreset).
+    def step(
+        self, actions: np.ndarray, hold: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Advance every sub-env one control period (see the class doc for autoreset), except held ones.
 
-        :param actions: motor voltages (N, 6) (V).
+        :param actions: motor voltages (N, 6) (V); the rows of held sub-envs are ignored
+            (not even checked).
+        :param hold: optional bool (N,): sub-envs that do not advance in this call (see
+            "Holding sub-envs" in the class doc).
         :returns: observations (N, 67) float32, rewards (N,) float64, terminated and
             truncated (N,) bool, info.
-        :raises ValueError: for a bad action (nothing is changed).
+        :raises ValueError: for a bad action or ``hold`` (nothing is changed).
         """
         if self._needs_reset:
             raise RuntimeError("call reset() before step()")
-        a = self._check_actions(actions)
+        held = self._check_hold(hold)
+        a = self._check_actions(actions, held)
         mode = self.autoreset_mode
-        if mode == AutoresetMode.DISABLED and self._autoreset.any():
+        pending = self._autoreset if held is None else self._autoreset & ~held
+        if mode == AutoresetMode.DISABLED and pending.any():
             raise RuntimeError(
-                f"autoreset_mode=DISABLED: sub-env(s) {np.flatnonzero(self._autoreset).tolist()} ended; "
-                "reset them with reset(options={'reset_mask': mask}) before stepping"
+                f"autoreset_mode=DISABLED: sub-env(s) {np.flatnonzero(pending).tolist()} ended; "
+                "reset them with reset(options={'reset_mask': mask}) (or hold them) before stepping"
             )
-        resetting = self._autoreset.copy() if mode == AutoresetMode.NEXT_STEP else None
-        if resetting is not None and not resetting.any():
-            resetting = None
+        resetting = pending.copy() if mode == AutoresetMode.NEXT_STEP and pending.any() else None
         plant = self.plant
         v_max = self.motor.v_max
         u = np.clip(a, -v_max, v_max, out=self._u)  # the amplifiers, eq. (4)
@@ -482,17 +500,32 @@ class PumaImpedanceVectorEnv(VectorEnv):
         force_held = plant.force.copy()
         state = plant.state
         np.copyto(self._saved, state)
+        if held is not None:  # what a held sub-env keeps (its noisy signals carry its last noise draw)
+            kept_signals = self._signals[held]
+            kept_target = self.impedance.state[held]
         with np.errstate(all="ignore"):  # a diverging sub-env is restored below, as the single env does
             plant.step(u)
-            self._steps += 1
+            if held is None:
+                self._steps += 1
+            else:
+                state[:, held] = self._saved[:, held]
+                plant.update_contact(plant.q, plant.dq)  # (the same values for the others)
+                self._steps += ~held
             codes = self._terminations()
         self._force6[:, 0] = force_held
         self.impedance.step(self._force6)
+        if held is not None:
+            self.impedance.state[held] = kept_target
+            codes[held] = 0
         if resetting is not None:
             rows = np.flatnonzero(resetting)
             self._reset_rows(rows, [None] * len(rows))
         self._compute_signals()
-        self._add_noise(None)
+        if held is None:
+            self._add_noise(None)
+        else:
+            self._signals[held] = kept_signals
+            self._add_noise(np.flatnonzero(~held))
         obs = self._signals.astype(np.float32)
         r_pos, r_ori, r_volt, pos_err, ori_err = self._rewards(u)
         reward = r_pos + r_ori + r_volt
@@ -500,6 +533,9 @@ class PumaImpedanceVectorEnv(VectorEnv):
         truncated = (
             self._steps >= self.max_episode_steps if self.max_episode_steps is not None else np.zeros_like(terminated)
         )
+        if held is not None:
+            reward[held] = 0.0
+            truncated[held] = False
         step_info = {
             "voltage": u.copy(),
             "saturated": saturated,
@@ -516,19 +552,25 @@ class PumaImpedanceVectorEnv(VectorEnv):
         if self._meters is not None:
             self._add_energy_info(step_info)
         info = self._signal_info()
+        quiet = held  # sub-envs without the step's keys: held and autoreset ones
         if resetting is not None:
             reward[resetting] = 0.0
             terminated[resetting] = False
             truncated[resetting] = False
-            info.update(select_info_rows(step_info, ~resetting))
-            self._add_reset_info(info, rows)
-        else:
+            quiet = resetting if held is None else resetting | held
+        if quiet is None:
             info.update(step_info)
+        else:
+            info.update(select_info_rows(step_info, ~quiet))
+        if resetting is not None:
+            self._add_reset_info(info, rows)
         done = terminated | truncated
         if mode == AutoresetMode.SAME_STEP and done.any():
             obs, info = self._reset_same_step(obs, info, done)
-        else:
+        elif held is None:
             self._autoreset = done
+        else:
+            self._autoreset = done | (self._autoreset & held)
         if self.render_mode == "human":
             self.render()
         return obs, reward, terminated, truncated, info
@@ -562,12 +604,25 @@ class PumaImpedanceVectorEnv(VectorEnv):
         return f"{type(self).__name__}({name}, num_envs={self.num_envs})"
 
     # --- internals ----------------------------------------------------------------------
-    def _check_actions(self, actions: np.ndarray) -> np.ndarray:
+    def _check_hold(self, hold: np.ndarray | None) -> np.ndarray | None:
+        """``hold`` as a bool (N,) copy, or ``None`` if it holds no sub-env."""
+        if hold is None:
+            return None
+        n = self.num_envs
+        if not isinstance(hold, np.ndarray) or hold.dtype != np.bool_ or hold.shape != (n,):
+            raise ValueError(f"hold must be a bool array of shape ({n},), got {hold!r}")
+        if self._meters is not None:
+            raise ValueError("hold is not supported with track_energy=True (the energy account advances every sub-env)")
+        return hold.copy() if hold.any() else None
+
+    def _check_actions(self, actions: np.ndarray, held: np.ndarray | None = None) -> np.ndarray:
         a = np.asarray(actions, dtype=np.float64)
         if a.shape != (self.num_envs, 6):
             raise ValueError(
                 f"actions must have shape ({self.num_envs}, 6) (six voltages per sub-env), got shape {a.shape}"
             )
+        if held is not None:  # their rows are ignored
+            a = np.where(held[:, None], 0.0, a)
         if not np.isfinite(a).all():
             bad = [tuple(ix) for ix in np.argwhere(~np.isfinite(a)).tolist()]
             raise ValueError(f"actions must be finite (volts): NaN or inf at (sub-env, motor) {bad}")

@@ -33,15 +33,19 @@ class Recorder(gym.Wrapper):
 
 
 class ConstantBase:
-    """A base policy that always commands the same voltages."""
+    """A base policy that always commands the same voltages (and records its calls)."""
 
     def __init__(self, voltage: np.ndarray) -> None:
         self.voltage = np.asarray(voltage, dtype=np.float32)
         self.calls = 0
         self.resets = 0
+        self.starts: list[bool] = []
+        self.times: list[float] = []
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):  # noqa: ANN001, ANN201
         self.calls += 1
+        self.starts.append(bool(np.asarray(episode_start).reshape(-1)[0]))
+        self.times.append(float(observation[0]))
         return self.voltage.copy(), state
 
     def reset(self) -> None:
@@ -67,11 +71,13 @@ def test_spaces_and_observation_layout() -> None:
     # at the reset the end effector sits on the target (up to float32 rounding of the pose), phase (sin, cos) = (0, 1)
     np.testing.assert_allclose(obs[index["position_error"]], 0.0, atol=0.01)
     np.testing.assert_allclose(obs[index["phase"]], [0.0, 1.0], atol=1e-7)
-    base_v = info["base_voltage"]
-    np.testing.assert_allclose(obs[index["base_voltage"]], base_v / 60.0, rtol=1e-6)
+    np.testing.assert_array_equal(info["base_voltage"], 0.0)  # no base command applied yet
+    np.testing.assert_array_equal(obs[index["base_voltage"]], 0.0)
     np.testing.assert_array_equal(obs[index["previous_action"]], 0.0)
-    obs, *_ = env.step(np.full(6, 0.5, np.float32))
+    obs, *_, info = env.step(np.full(6, 0.5, np.float32))
     np.testing.assert_array_equal(obs[index["previous_action"]], 0.5)
+    assert np.any(info["base_voltage"] != 0.0)
+    np.testing.assert_allclose(obs[index["base_voltage"]], info["base_voltage"] / 60.0, rtol=1e-6)
     assert env.observation_space.contains(obs)
 
 
@@ -153,15 +159,28 @@ def test_action_repeat_reward_sum_and_truncation() -> None:
     assert info["episode_mean_position_error"] > 0
 
 
-def test_base_runs_every_env_step_and_resets() -> None:
-    base = ConstantBase(np.zeros(6))
+def test_base_runs_once_at_the_start_of_every_env_step_and_resets() -> None:
+    base = ConstantBase(np.full(6, 3.0))
     env, rec = _wrapped(base, action_repeat=4, max_episode_steps=10)
-    env.reset(seed=0)
-    assert base.resets == 1 and base.calls == 1
-    env.step(np.zeros(6, np.float32))
-    assert len(rec.actions) == 4 and base.calls == 5  # one call per env step (on each new observation)
+    obs, info = env.reset(seed=0)
+    assert base.resets == 1 and base.calls == 0  # no call at a reset: the block is zero
+    np.testing.assert_array_equal(info["base_voltage"], 0.0)
+    np.testing.assert_array_equal(obs[env.observer.index["base_voltage"]], 0.0)
+    obs, *_, info = env.step(np.zeros(6, np.float32))
+    assert len(rec.actions) == 4 and base.calls == 4  # one call per env step, on the observation it is for
+    np.testing.assert_array_equal(info["base_voltage"], 3.0)  # the command applied at the last env step
+    np.testing.assert_allclose(obs[env.observer.index["base_voltage"]], 3.0 / 60.0, rtol=1e-7)
+    done = False
+    while not done:
+        *_, terminated, truncated, _ = env.step(np.zeros(6, np.float32))
+        done = terminated or truncated
+    assert len(rec.actions) == 10 and base.calls == 10  # none at the end of an agent step or episode
+    assert base.starts == [True] + [False] * 9
+    assert base.times == [float(np.float32(k * 1e-3)) for k in range(10)]  # (float32 observations)
     env.reset(seed=0)
     assert base.resets == 2
+    env.step(np.zeros(6, np.float32))
+    assert base.starts[10:] == [True, False, False, False]
 
 
 @pytest.mark.parametrize("name,cls", [("fs", FourierSeriesImpedanceController), ("voltage", VoltageImpedanceController)])
@@ -260,6 +279,20 @@ def test_agent_observation_is_scaled_and_clipped() -> None:
     assert shift == pytest.approx(0.5, rel=1e-4)
     assert built[observer.index["force"]][0] == OBSERVATION_CLIP
     np.testing.assert_allclose(built[observer.index["base_voltage"]], 0.5)
+
+
+def test_agent_observation_batch_is_the_single_build_row_by_row() -> None:
+    env = gym.make(ENV_ID)
+    observer = AgentObservation(env)
+    obs, _ = env.reset(seed=0)
+    rng = np.random.default_rng(5)
+    batch = (obs[None, :] * (1.0 + rng.normal(0.0, 0.3, (9, obs.size)))).astype(np.float32)
+    batch[:, 0] = rng.uniform(0.0, 4.0, 9)  # times: phases all around the circle
+    base_v, previous = rng.uniform(-70, 70, (9, 6)), rng.uniform(-1, 1, (9, 6))
+    built = observer.build_batch(batch, base_v, previous)
+    assert built.shape == (9, observer.size) and built.dtype == np.float32
+    for i in range(9):
+        np.testing.assert_array_equal(built[i], observer.build(batch[i], base_v[i], previous[i]))
 
 
 # --- policies with a zero output layer -------------------------------------------------------------

@@ -167,6 +167,30 @@ def test_parallel_training_envs(tmp_path) -> None:
     assert len(list((tmp_path / "monitor").glob("*.monitor.csv"))) == 2
 
 
+def test_batched_training_envs_through_the_command(tmp_path, capsys) -> None:
+    """``train --n-envs 2`` runs batched by default: it trains, logs, saves, loads and evaluates; the same
+    seed with ``--vec-env dummy`` trains on the same transitions, so to the same model."""
+    common = ["train", "--algo", "ppo", "--base", "fs", "--timesteps", "300", "--seed", "2", "--n-envs", "2",
+              "--eval-freq", "1000", "--checkpoint-freq", "0", "--no-progress-bar",
+              "--set", "n_steps=50", "--set", "batch_size=50", "--set", "n_epochs=1"]
+    assert main(common + ["--out", str(tmp_path / "batched"), "--vec-env", "batched"]) == 0
+    assert "300 agent steps" in capsys.readouterr().out
+    monitor = (tmp_path / "batched" / "monitor" / "batched.monitor.csv").read_text().splitlines()
+    assert "episode_reward_position" in monitor[1] and "episode_mean_position_error" in monitor[1]
+    model, info = load_run(tmp_path / "batched" / "model.zip")
+    assert info.n_envs == 2 and info.timesteps == 300
+    episode = evaluate_episodes(lambda env: ResidualPolicy(env, model, **info.wrapper_kwargs()), 1, 0, "nominal")[0]
+    assert np.isfinite(episode["return"]) and episode["rms_error_target"] > 0
+    assert main(common + ["--out", str(tmp_path / "dummy"), "--vec-env", "dummy"]) == 0
+    dummy, _ = load_run(tmp_path / "dummy" / "model.zip")
+    obs = np.random.default_rng(0).uniform(-2, 2, (16, model.observation_space.shape[0])).astype(np.float32)
+    np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], dummy.predict(obs, deterministic=True)[0])
+    assert np.any(model.predict(obs, deterministic=True)[0] != 0.0)  # (it learned something)
+    assert len(list((tmp_path / "dummy" / "monitor").glob("*.monitor.csv"))) == 2
+    with pytest.raises(ValueError, match="vec_env"):
+        TrainConfig(out=tmp_path, vec_env="threads")
+
+
 def test_compare_config_errors_and_grid(tmp_path) -> None:
     from agents.compare import QUICK, CompareConfig
 

@@ -286,6 +286,74 @@ def test_partial_reset_and_disabled_autoreset():
     np.testing.assert_array_equal(env.elapsed_steps, [1, 1, 1])
 
 
+def test_hold_keeps_sub_envs_exactly_and_leaves_the_others_bit_for_bit():
+    """Sub-env 0 is never held (bit for bit the run without hold); 1 and 2 are held at times, 2 right after
+    its episodes end (keeping its pending autoreset): they continue as single envs that skipped those calls."""
+    kwargs = dict(randomization=True, sensor_noise=True, wall_position=0.42, max_penetration=0.022)
+    held_env = PumaImpedanceVectorEnv(3, max_episode_steps=120, **kwargs)
+    free_env = PumaImpedanceVectorEnv(3, max_episode_steps=120, **kwargs)
+    refs = {i: SyncVectorEnv([lambda: gym.make(ENV_ID, max_episode_steps=120, **kwargs)]) for i in (1, 2)}
+    previous = held_env.reset(seed=3)[0]
+    free_env.reset(seed=3)
+    for i, ref in refs.items():
+        ref.reset(seed=3 + i)
+    rng = np.random.default_rng(0)
+    hold_until = -1
+    counts = {"held": 0, "held_ended": 0, "ended": 0}
+    for k in range(330):
+        actions = rng.uniform(-8, 8, (3, 6)) + np.array([25.0, 0, 0, 0, 0, 0])
+        hold = np.array([False, 20 <= k < 35 or 150 <= k < 190, k <= hold_until])
+        out = held_env.step(actions, hold)
+        free = free_env.step(actions)
+        where = f"step {k}"
+        np.testing.assert_array_equal(out[0][0], free[0][0], err_msg=where)
+        assert out[1][0] == free[1][0] and out[2][0] == free[2][0] and out[3][0] == free[3][0], where
+        np.testing.assert_array_equal(held_env.plant.state[:, 0], free_env.plant.state[:, 0], err_msg=where)
+        for i, ref in refs.items():
+            if hold[i]:
+                counts["held"] += 1
+                counts["held_ended"] += int(held_env._autoreset[i])
+                np.testing.assert_array_equal(out[0][i], previous[i], err_msg=where)
+                assert out[1][i] == 0.0 and not out[2][i] and not out[3][i], where
+                assert not out[4]["_voltage"][i] and not out[4]["_reward_position"][i], where
+                continue
+            expected = ref.step(actions[i : i + 1])
+            np.testing.assert_allclose(out[0][i], expected[0][0], rtol=1e-6, atol=1e-6, err_msg=where)
+            np.testing.assert_allclose(out[1][i], expected[1][0], rtol=TOL, atol=TOL, err_msg=where)
+            assert out[2][i] == expected[2][0] and out[3][i] == expected[3][0], where
+            y = ref.envs[0].unwrapped.plant.state
+            np.testing.assert_allclose(held_env.plant.state[:, i].reshape(18), y, rtol=TOL, atol=TOL, err_msg=where)
+            if i == 2 and (expected[2][0] or expected[3][0]):
+                hold_until = k + 7  # hold it through its pending autoreset
+                counts["ended"] += 1
+        previous = out[0]
+    assert counts["ended"] >= 2 and counts["held_ended"] >= 14 and counts["held"] > 60, counts
+
+
+def test_hold_in_disabled_mode_and_bad_holds():
+    env = PumaImpedanceVectorEnv(3, max_episode_steps=4, autoreset_mode="Disabled")
+    env.reset(seed=0)
+    hold = np.array([False, False, True])
+    for _ in range(4):
+        _, _, _, truncated, _ = env.step(np.full((3, 6), 5.0), hold=hold)
+    np.testing.assert_array_equal(truncated, [True, True, False])
+    np.testing.assert_array_equal(env.elapsed_steps, [4, 4, 0])
+    with pytest.raises(RuntimeError, match=r"\[0, 1\] ended"):
+        env.step(np.zeros((3, 6)))
+    # the ended sub-envs may be held (and their actions are ignored, even NaN) while the others go on
+    actions = np.zeros((3, 6))
+    actions[0, 0] = np.nan
+    _, _, _, truncated, _ = env.step(actions, hold=np.array([True, True, False]))
+    assert not truncated.any() and list(env.elapsed_steps) == [4, 4, 1]
+    for bad in (np.array([True, False]), np.array([1, 0, 0]), [True, False, False]):
+        with pytest.raises(ValueError, match="hold"):
+            env.step(np.zeros((3, 6)), hold=bad)
+    energy = PumaImpedanceVectorEnv(2, track_energy=True)
+    energy.reset(seed=0)
+    with pytest.raises(ValueError, match="track_energy"):
+        energy.step(np.zeros((2, 6)), hold=np.array([True, False]))
+
+
 def test_info_helpers():
     env = PumaImpedanceVectorEnv(2)
     env.reset(seed=0)

@@ -15,7 +15,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         description="Train SAC, TD3 or PPO on the residual interface agents.ResidualWrapper: executed voltage = "
         "base(s) + scale * a, a in [-1, 1]^6 held for --action-repeat env steps. Hyperparameters come from the "
         "RL Zoo file agents/hyperparams/<algo>.yml (or --hyperparams). Writes model.zip, run.json, checkpoints/, "
-        "best/, eval/evaluations.npz (learning curve), monitor/ and, with --tensorboard, tb/ under --out.",
+        "best/, eval/evaluations.npz (learning curve), monitor/ and, with --tensorboard, tb/ under --out. "
+        "With --n-envs K > 1 the K training envs run batched by default (--vec-env).",
     )
     p.add_argument("--algo", choices=("sac", "td3", "ppo"), default="sac")
     p.add_argument("--base", choices=("fs", "voltage", "none"), default="fs", help="base controller (none: pure RL)")
@@ -23,7 +24,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, required=True, help="run directory")
     p.add_argument("--n-envs", type=int, default=None, help="parallel training envs (default: the file's n_envs)")
-    p.add_argument("--vec-env", choices=("dummy", "subproc"), default="dummy", help="vector env with --n-envs > 1")
+    p.add_argument("--vec-env", choices=("batched", "dummy", "subproc"), default=None,
+                   help="how --n-envs K > 1 envs run: batched (default: one batched env and one batched base "
+                   "controller for all K, agents.residual_vec.ResidualVecEnv, in process), dummy (SB3 DummyVecEnv of "
+                   "K wrappers, in process) or subproc (one process per env); all train on the same transitions")
     p.add_argument("--randomize", action="store_true", help="train under domain randomization and sensor noise")
     p.add_argument("--scale", type=float, default=None, help="residual authority in volts")
     p.add_argument("--action-repeat", type=int, default=None, help="env steps per agent step (default 10: 100 Hz)")
