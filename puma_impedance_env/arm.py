@@ -35,6 +35,7 @@ __all__ = [
     "rpy_from_rotation",
     "rotation_from_rpy",
     "rpy_rate_inverse",
+    "wrap_angles",
     "URDF_PATH",
 ]
 
@@ -252,6 +253,11 @@ def rpy_rate_inverse(rpy: Sequence[float]) -> np.ndarray:
     cp = math.cos(pitch)
     tp = math.tan(pitch)
     return np.array([[cy / cp, sy / cp, 0.0], [-sy, cy, 0.0], [cy * tp, sy * tp, 1.0]])
+
+
+def wrap_angles(x: np.ndarray) -> np.ndarray:
+    """Angles (or angle differences) mapped to ``[-pi, pi]`` (rad): ``x - 2 pi round(x / 2 pi)``."""
+    return x - 2.0 * math.pi * np.round(x / (2.0 * math.pi))
 
 
 @dataclass

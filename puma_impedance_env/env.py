@@ -249,8 +249,6 @@ class PumaImpedanceEnv(gym.Env[np.ndarray, np.ndarray]):
 
         self._signals = np.zeros(OBS_SIZE)
         s = self._signals
-        self._v_pose = s[OBS_INDEX["x"]]
-        self._v_dx = s[OBS_INDEX["dx"]]
         self._v_force = s[OBS_INDEX["f_ext"]]
         self._v_desired_flat = s[OBS_INDEX["x_d"].start : OBS_INDEX["ddx_d"].stop]
         self._v_target = s[OBS_INDEX["x_t"].start : OBS_INDEX["dx_t"].stop]
@@ -272,7 +270,6 @@ class PumaImpedanceEnv(gym.Env[np.ndarray, np.ndarray]):
         self._steps = 0
         self._inv_6vmax2 = 1.0 / (6.0 * v**2)
         self._renderer: Any = None
-        self._trail: list[np.ndarray] = []
 
     # --- gymnasium API ----------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
@@ -290,7 +287,6 @@ class PumaImpedanceEnv(gym.Env[np.ndarray, np.ndarray]):
         self._force6[:] = 0.0
         if self.energy_meter is not None:
             self.energy_meter.reset()
-        self._trail.clear()
         self._update_signals()
         info = self._info()
         info["plant_parameters"] = self.plant_parameters.as_dict()

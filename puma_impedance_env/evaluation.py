@@ -10,13 +10,15 @@ same for every policy.
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import gymnasium as gym
 import numpy as np
+
+from .arm import wrap_angles
+from .task import SecondOrderReference
 
 __all__ = ["EpisodeRecord", "run_episode", "episode_metrics", "Policy", "METRIC_UNITS"]
 
@@ -140,8 +142,6 @@ def reference_positions(record: EpisodeRecord, kp: float = 8000.0, kd: float = 8
 
     Starts at rest at ``x_t(0) = x_d(0)`` (the reset), like the FS controller's own model.
     """
-    from controllers.common.reference import SecondOrderReference
-
     ref = SecondOrderReference(kp, kd, record.dt)
     ref.resize(1)
     previous = record.initial_target
@@ -183,8 +183,7 @@ def episode_metrics(record: EpisodeRecord, steady_after: float = 1.0) -> dict[st
     e_ref = norms(record.x, xr)[steady]
     e_t = norms(record.x, record.x_t)[steady]
     e_d = norms(record.x, record.x_d)[steady]
-    ang = record.x[:, 3:] - record.x_t[:, 3:]
-    ang = (ang + math.pi) % (2 * math.pi) - math.pi
+    ang = wrap_angles(record.x[:, 3:] - record.x_t[:, 3:])
     e_o = np.linalg.norm(ang, axis=1)[steady]
     vs = record.voltage[steady]
     rms = lambda e: float(np.sqrt(np.mean(e**2)))  # noqa: E731

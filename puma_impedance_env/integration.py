@@ -219,49 +219,31 @@ class ExponentialTrapezoid:
 
     def step(self, u: np.ndarray) -> None:
         """Advance the plant by one control period with the held (saturated) voltage ``u`` (V)."""
-        if self.substeps == 1 and self.meter is None:
-            self._step_once(u)
+        self.work[_U] = u
+        meter = self.meter
+        if meter is None:
+            for _ in range(self.substeps):
+                self._substep()
             return
         p = self.plant
-        w = self.work
         y = p.state
-        tau = self._tau
-        pq = self._q1p
-        dot = np.dot
-        aba = pin.aba
-        model, data = p.model, p.data
-        model_aug, data_aug = p.model_implicit, p.data_implicit
-        w[_U] = u
-        meter = self.meter
         for _ in range(self.substeps):
-            if meter is not None:
-                y_before = y.copy()
-                contact0 = p.force > 0.0
-                xdot0 = float(p.tip_jacobian()[0] @ y[6:12])
-            w[:18] = y
-            w[_F0] = p.contact_torque
-            dot(self._T0, w, out=tau)
-            w[_A0] = aba(model_aug, data_aug, y[:6], y[6:12], tau)
-            dot(self._P, w, out=pq)
-            w[_F1] = p.update_contact(pq[:6], pq[6:])
-            dot(self._T1, w, out=tau)
-            w[_A1] = aba(model, data, pq[:6], pq[6:], tau)
-            dot(self._Y, w, out=y)
-            p.update_contact(y[:6], y[6:12])
-            if meter is not None:
-                contact = contact0 or p.force > 0.0
-                xdot1 = float(p.tip_jacobian()[0] @ y[6:12])
-                meter.accumulate(y_before, y, u, self.h, xdot0, xdot1, contact)
+            y_before = y.copy()
+            contact0 = p.force > 0.0
+            xdot0 = float(p.tip_jacobian()[0] @ p.dq)
+            self._substep()
+            contact = contact0 or p.force > 0.0
+            xdot1 = float(p.tip_jacobian()[0] @ p.dq)
+            meter.accumulate(y_before, y, u, self.h, xdot0, xdot1, contact)
 
-    def _step_once(self, u: np.ndarray) -> None:
-        """:meth:`step` for one sub-step and no energy meter (the hot path, fewest Python calls)."""
+    def _substep(self) -> None:
+        """One (sub-)period with the voltage already in the work vector (the hot path, fewest Python calls)."""
         p = self.plant
         w = self.work
         y = p.state
         q, v = p.q, p.dq
         tau = self._tau
         q1p, v1p = self._q1p_q, self._q1p_v
-        w[_U] = u
         w[:18] = y
         w[_F0] = p.contact_torque
         np.dot(self._T0, w, out=tau)

@@ -10,6 +10,8 @@
 * :class:`ImpedanceIntegrator` advances ``x_t`` exactly over one control period with
   the measured force held (zero-order hold), as a digital controller would.  The env
   and the controllers share it.
+* :class:`SecondOrderReference` is the reference model (22) that follows ``x_t``; the FS
+  controller tracks it, and the evaluation metrics measure every policy against it.
 
 Units: positions m, angles rad, forces N (torques N m on the angular axes); the
 impedance parameters are per axis (``M_R`` in kg, ``B_R`` in N s/m, ``K_R`` in N/m on
@@ -27,7 +29,7 @@ from scipy.linalg import expm
 
 from ._util import coerce_dataclass
 
-__all__ = ["CircleTrajectory", "TargetImpedance", "ImpedanceIntegrator"]
+__all__ = ["CircleTrajectory", "TargetImpedance", "ImpedanceIntegrator", "SecondOrderReference"]
 
 _PLANES = {"xy": (0, 1), "xz": (0, 2), "yz": (1, 2)}
 
@@ -271,3 +273,59 @@ class ImpedanceIntegrator:
         """``[x_t, x_t']`` as (2, 6) (or (N, 2, 6)) from ``desired`` whose first two rows are ``[x_d, x_d']``."""
         s = self.state.reshape(self.state.shape[:-1] + (2, 6))
         return desired[..., :2, :] + s
+
+
+class SecondOrderReference:
+    """The reference model (22) ``xr'' + Kd xr' + Kp xr = Kp w`` per task axis, discretized exactly.
+
+    The input ``w`` (the target pose ``x_t``) is taken as linear between samples
+    (first-order hold), so a ramp input is followed without a discretization lag.
+    Works on a batch: states (B, 6).
+
+    :param kp: ``K_p`` (1/s^2).
+    :param kd: ``K_d`` (1/s).
+    :param dt: control period (s).
+    """
+
+    def __init__(self, kp: float, kd: float, dt: float) -> None:
+        for name, value in (("kp", kp), ("kd", kd), ("dt", dt)):
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+        self.kp, self.kd, self.dt = float(kp), float(kd), float(dt)
+        # augmented state [xr, xr', w, w'] with w' constant over the period (FOH)
+        F = np.zeros((4, 4))
+        F[0, 1] = 1.0
+        F[1, 0] = -kp
+        F[1, 1] = -kd
+        F[1, 2] = kp
+        F[2, 3] = 1.0
+        E = expm(F * dt)
+        # [xr+, xr'+] = C [xr, xr', w_n, w_{n+1}] with w' = (w_{n+1} - w_n)/dt held
+        self.transition = np.array(
+            [
+                [E[0, 0], E[0, 1], E[0, 2] - E[0, 3] / dt, E[0, 3] / dt],
+                [E[1, 0], E[1, 1], E[1, 2] - E[1, 3] / dt, E[1, 3] / dt],
+            ]
+        )
+        self.resize(1)
+
+    def reset(self, position: np.ndarray, velocity: np.ndarray | None = None, index: Any = Ellipsis) -> None:
+        """Set the state (rows ``index`` of the batch)."""
+        self.position[index] = position
+        self.velocity[index] = 0.0 if velocity is None else velocity
+
+    def resize(self, batch: int) -> None:
+        """Allocate ``batch`` rows (state zero)."""
+        self._stack = np.zeros((4, batch * 6))
+        self._rows = self._stack.reshape(4, batch, 6)
+        self.position: np.ndarray = self._rows[0]
+        """``xr`` (B, 6), a view updated in place."""
+        self.velocity: np.ndarray = self._rows[1]
+        """``xr'`` (B, 6), a view updated in place."""
+
+    def step(self, w_now: np.ndarray, w_next: np.ndarray) -> None:
+        """Advance one period with the input going linearly from ``w_now`` to ``w_next`` (each (B, 6))."""
+        rows = self._rows
+        rows[2] = w_now
+        rows[3] = w_next
+        self._stack[:2] = np.dot(self.transition, self._stack)

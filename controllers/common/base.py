@@ -8,19 +8,14 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from puma_impedance_env.arm import wrap_angles
 from puma_impedance_env.env import OBS_INDEX, OBS_SIZE
 
 __all__ = ["ImpedancePolicy", "wrap_angles"]
 
-_TWO_PI = 2.0 * math.pi
 _TIME = OBS_INDEX["time"].start
 _TRUE = np.ones(1, dtype=bool)
 _FALSE = np.zeros(1, dtype=bool)
-
-
-def wrap_angles(x: np.ndarray) -> np.ndarray:
-    """Angles mapped to ``[-pi, pi]`` (rad): ``x - 2 pi round(x / 2 pi)``."""
-    return x - _TWO_PI * np.round(x / _TWO_PI)
 
 
 class ImpedancePolicy:
