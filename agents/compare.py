@@ -29,7 +29,7 @@ import numpy as np
 from .envs import CONDITIONS
 from .hyperparams import ALGORITHMS
 from .evaluation import TABLE_METRICS, evaluate_episodes, jsonable, markdown_table, scalar_metrics, summarize
-from .stats import Estimate, mean_ci
+from puma_impedance_env.reporting import Estimate, mean_ci
 
 __all__ = ["CompareConfig", "Job", "run_job", "run_compare", "QUICK", "DEFAULT", "CONFIG_LABELS"]
 

@@ -22,7 +22,8 @@ from puma_impedance_env.evaluation import Policy, episode_metrics, run_episode
 
 from .envs import CONDITIONS, HELD_OUT_SEED, condition_kwargs, make_env
 from .residual import ResidualPolicy, make_base
-from .stats import Estimate, mean_ci
+from puma_impedance_env.reporting import Estimate, mean_ci
+from puma_impedance_env.reporting import markdown_table as _markdown_table
 
 __all__ = [
     "TABLE_METRICS",
@@ -134,15 +135,15 @@ def markdown_table(rows: Sequence[tuple[str, str, dict[str, Estimate]]], metrics
     :param metrics: columns (key -> (label, scale, digits)).
     """
     header = ["policy", "condition", "n"] + [label for label, _, _ in metrics.values()]
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    body = []
     for label, condition, summary in rows:
         n = max((e.n for e in summary.values()), default=0)
         cells = [label, condition, str(n)]
         for key, (_, scale, digits) in metrics.items():
             estimate = summary.get(key)
             cells.append(estimate.format(scale, digits) if estimate is not None else "–")
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
+        body.append(cells)
+    return _markdown_table(header, body)
 
 
 def jsonable(value: Any) -> Any:

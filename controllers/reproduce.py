@@ -20,7 +20,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .report import format_value, markdown_table, write_json
+from puma_impedance_env.reporting import format_value, markdown_table, write_json
 
 __all__ = ["RUNS", "run_reproduction", "add_parser"]
 

@@ -20,19 +20,15 @@ from typing import Any
 
 import numpy as np
 
-from .report import format_value, markdown_table, summary_statistics, write_json
-from .reproduce import make_controller
+from puma_impedance_env.reporting import format_value, markdown_table, summary_statistics, write_json
+from .reproduce import RUNS, make_controller
 
 __all__ = ["CONTROLLERS", "SUMMARY_METRICS", "run_robustness", "add_parser"]
 
-#: controller name -> (label, kind, overrides)
-CONTROLLERS: dict[str, tuple[str, str, dict[str, Any]]] = {
-    "fs": ("FS controller", "fs", {}),
-    "fs_no_corrective": ("FS without corrective term", "fs", {"corrective": False}),
-    "voltage": ("voltage law (9)", "voltage", {}),
-}
+#: controller name -> (label, kind, overrides): the reproduction's runs that the study repeats
+CONTROLLERS: dict[str, tuple[str, str, dict[str, Any]]] = {name: RUNS[name] for name in ("fs", "fs_no_corrective", "voltage")}
 
-#: scalar summaries of an episode: (key, label, scale, unit, reducer of the metrics dict)
+#: scalar summaries of an episode: (key, label, scale, unit)
 SUMMARY_METRICS: tuple[tuple[str, str, float, str], ...] = (
     ("rms_error_reference", "RMS \\|x - xr\\|", 1e3, "mm"),
     ("rms_error_target", "RMS \\|x - x_t\\|", 1e3, "mm"),

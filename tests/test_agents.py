@@ -13,7 +13,7 @@ from agents import AgentObservation, ResidualPolicy, ResidualWrapper
 from agents.envs import SeedCycle, condition_kwargs
 from agents.hyperparams import ALGORITHMS, ZooHyperparams, load_hyperparams
 from agents.observation import AGENT_OBSERVATION_LAYOUT, OBSERVATION_CLIP
-from agents.stats import mean_ci
+from puma_impedance_env.reporting import mean_ci
 from controllers import FourierSeriesImpedanceController, VoltageImpedanceController
 from puma_impedance_env.evaluation import run_episode
 

@@ -1,14 +1,16 @@
-"""Summary statistics: mean with a Student-t 95 % confidence interval."""
+"""Statistics and tables shared by the reproduction, robustness, evaluation and comparison reports."""
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
-from typing import Iterable
+from pathlib import Path
+from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-__all__ = ["Estimate", "mean_ci"]
+__all__ = ["Estimate", "mean_ci", "summary_statistics", "format_value", "markdown_table", "write_json"]
 
 
 @dataclass(frozen=True)
@@ -72,3 +74,43 @@ def mean_ci(values: Iterable[float], confidence: float = 0.95) -> Estimate:
     std = float(x.std(ddof=1))
     half = float(t.ppf(0.5 + confidence / 2.0, x.size - 1) * std / math.sqrt(x.size))
     return Estimate(mean, half, int(x.size), std)
+
+
+def summary_statistics(values: Iterable[float | None]) -> dict[str, float]:
+    """``n``, mean, standard deviation, min, max and the 95 % half-width of the mean (``None`` entries skipped).
+
+    With one value the standard deviation is 0 and the half-width ``nan``.
+    """
+    a = np.asarray([v for v in values if v is not None], dtype=float)
+    if a.size == 0:
+        return {"n": 0, "mean": math.nan, "std": math.nan, "min": math.nan, "max": math.nan, "ci95": math.nan}
+    est = mean_ci(a)
+    std = est.std if a.size > 1 else 0.0
+    return {"n": est.n, "mean": est.mean, "std": std, "min": float(a.min()), "max": float(a.max()), "ci95": est.half_width}
+
+
+def format_value(value: Any, scale: float = 1.0, digits: int = 3) -> str:
+    """Compact text of a scalar, ``None`` or a per-joint list (joined by ' / ')."""
+    if value is None:
+        return "-"
+    if isinstance(value, str):
+        return value or "-"
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return " / ".join(format_value(v, scale, digits) for v in value)
+    v = float(value) * scale
+    if v == 0:
+        return "0"
+    if abs(v) >= 1000 or abs(v) < 10 ** -(digits - 1):
+        return f"{v:.{digits - 1}e}"
+    return f"{v:.{digits}g}"
+
+
+def markdown_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    """A GitHub-flavoured Markdown table."""
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return "\n".join(lines) + "\n"
+
+
+def write_json(path: Path, payload: Any) -> None:
+    path.write_text(json.dumps(payload, indent=2, sort_keys=False) + "\n")
