@@ -37,6 +37,7 @@ from typing import Any, Callable
 import numpy as np
 
 from controllers.experiments.options import check_writable_file, positive_float, positive_int
+from controllers.experiments.robustness import DEFAULT_CHUNK
 
 __all__ = ["add_parser", "run", "run_bench", "TARGETS"]
 
@@ -49,7 +50,7 @@ DEFAULT_BLOCK_SECONDS, QUICK_BLOCK_SECONDS = 0.1, 0.01
 
 #: name -> (comparison, bound, what it is)
 TARGETS: dict[str, tuple[str, float, str]] = {
-    "batched_us_per_env_step": ("<=", 3.0, "batched env, microseconds per env-step at the largest N"),
+    "batched_over_floor": ("<=", 1.4, "batched env step / its two abaInParallel calls, per env-step at the largest N"),
     "batched_over_sync": (">=", 4.0, "batched / SyncVectorEnv throughput at the largest N"),
     "single_over_reacher": (">=", 1.0, "single env / Reacher-v5 throughput"),
     "single_over_pinocchio": ("<=", 3.0, "single env step / raw Pinocchio calls of one step"),
@@ -66,6 +67,42 @@ for _name in BENCH_CONTROLLERS:
         "<=", 0.5, f"{_name} batched predict / batched env step, per env at the largest N"
     )  # fmt: skip
 TARGETS.update(CONTROLLER_TARGETS)
+#: the workloads' targets: a robustness study's episodes, and residual training against the same learner on Pendulum-v1
+WORKLOAD_TARGETS: dict[str, tuple[str, float, str]] = {
+    "robustness_over_single": (">=", 5.0, "robustness episodes/s: batched chunk / looping single-env episodes"),
+    "ppo_over_pendulum": (">=", 0.5, "PPO agent steps/s (updates included): residual over FS / Pendulum-v1, x8 envs"),
+    "sac_over_pendulum": (">=", 0.5, "SAC agent steps/s (updates included): residual over FS / Pendulum-v1, x8 envs"),
+}
+TARGETS.update(WORKLOAD_TARGETS)
+#: envs of the RL throughput workloads, as the comparison's settings (--n-envs 8)
+RL_ENVS = 8
+#: PPO's settings of the throughput workload (the issue's: n_steps 2000, batch 100, 10 epochs; 64x64 networks)
+PPO_SETTINGS: dict[str, Any] = {"n_steps": 2000, "batch_size": 100, "n_epochs": 10}
+#: SAC's settings of the throughput workload (one update of a 256 batch per vector step, from the start)
+SAC_SETTINGS: dict[str, Any] = {"batch_size": 256, "learning_starts": 0, "train_freq": 1, "gradient_steps": 1}
+#: agent steps per timed learn() of each workload (full, --quick); PPO: one rollout of n_steps x envs and its update
+RL_STEPS: dict[str, tuple[int, int]] = {"ppo": (PPO_SETTINGS["n_steps"] * RL_ENVS, 400), "sac": (4000, 400)}
+#: episodes of the robustness workload: one chunk of the study (full, --quick), and single-env episodes per repeat
+ROBUSTNESS_EPISODES: dict[str, tuple[int, int]] = {"chunk": (DEFAULT_CHUNK, 4), "single": (2, 1)}
+
+
+def _target_sizes() -> dict[str, int]:
+    """The size each target is defined at: N envs (1 for the single env), the chunk's episodes, the RL envs."""
+    sizes = {name: DEFAULT_NUM_ENVS[-1] for name in TARGETS}
+    sizes.update({name: 1 for name in ("single_over_reacher", "single_over_pinocchio", "fs_episode_seconds")})
+    sizes.update({f"{name}_single_over_env": 1 for name in BENCH_CONTROLLERS})
+    sizes["robustness_over_single"] = ROBUSTNESS_EPISODES["chunk"][0]
+    sizes.update({f"{algo}_over_pendulum": RL_ENVS for algo in RL_STEPS})
+    return sizes
+
+
+#: name -> the size the target is defined at (see :func:`_size_label`)
+TARGET_SIZES: dict[str, int] = _target_sizes()
+
+
+def _size_label(name: str) -> str:
+    """What a target's size counts: episodes per chunk, or envs N."""
+    return "episodes per chunk" if name == "robustness_over_single" else "N"
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -283,6 +320,118 @@ def _fs_episode() -> Callable[[], tuple[float, int]]:
     return episode
 
 
+# --- workloads: whole jobs, timed a few times each, interleaved ---------------------------------
+@dataclass
+class _Workload:
+    """A whole job: ``run()`` performs it once and returns ``(seconds, units)`` (episodes, agent steps)."""
+
+    name: str
+    run: Callable[[], tuple[float, int]]
+    samples: list[float] = field(default_factory=list)
+
+    def sample(self) -> None:
+        seconds, units = self.run()
+        self.samples.append(units / seconds)
+
+    @property
+    def rate(self) -> float:
+        """Median units per second."""
+        return statistics.median(self.samples)
+
+
+def _robustness_workloads(quick: bool) -> list[_Workload]:
+    """The robustness study's FS episodes (randomized plants, sensor noise): one batched chunk, and single-env episodes.
+
+    The batched one is the study's own job (:func:`~controllers.experiments.robustness.run_chunk`);
+    the single-env one is what the study did before: per episode ``run_episode``, the reference
+    model and ``episode_metrics`` on one env, on the same plants (the chunk's first seeds).
+    """
+    import gymnasium as gym
+
+    from controllers import make_controller
+    from controllers.experiments.robustness import plan_chunks, run_chunk
+    from puma_impedance_env import DomainRandomization
+    from puma_impedance_env.evaluation import episode_metrics, reference_positions, run_episode
+
+    chunk_size = ROBUSTNESS_EPISODES["chunk"][1 if quick else 0]
+    singles = ROBUSTNESS_EPISODES["single"][1 if quick else 0]
+    ranges = DomainRandomization()
+    defaults = {name: getattr(ranges, name) for name in ranges.__dataclass_fields__}
+    chunk = plan_chunks(("fs",), (True,), chunk_size, 0, chunk_size, defaults)[0]
+    env = gym.make(ENV_ID, randomization=dict(chunk.randomization), sensor_noise=True)
+    controller = make_controller("fs", env)
+    state = {"next": 0}
+
+    def batched() -> tuple[float, int]:
+        t0 = time.perf_counter()
+        run_chunk(chunk)
+        return time.perf_counter() - t0, len(chunk.seeds)
+
+    def single() -> tuple[float, int]:
+        t0 = time.perf_counter()
+        for _ in range(singles):
+            seed = chunk.seeds[state["next"] % len(chunk.seeds)]
+            state["next"] += 1
+            record = run_episode(env, controller, seed=seed)
+            episode_metrics(record, reference=reference_positions(record))
+        return time.perf_counter() - t0, singles
+
+    return [_Workload("robustness/batched", batched), _Workload("robustness/single", single)]
+
+
+def _rl_workloads(quick: bool) -> list[_Workload]:
+    """PPO and SAC ``learn`` on the residual over FS (``train``'s batched env of 8) and on ``Pendulum-v1`` x 8.
+
+    The same algorithm settings (:data:`PPO_SETTINGS`, :data:`SAC_SETTINGS`, 64x64 MLPs, one
+    torch thread, CPU) on both; the figure is agent steps per second of ``learn``, its updates
+    included.  With ``--quick`` PPO's rollout is 50 steps per env (not the comparison's settings).
+    """
+    import tempfile
+    from pathlib import Path
+
+    import torch
+    from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from agents.training import DEFAULT_INFO_KEYWORDS, make_training_env
+
+    torch.set_num_threads(1)
+    folder = Path(tempfile.mkdtemp(prefix="puma_bench_"))
+    ppo = dict(PPO_SETTINGS, n_steps=50) if quick else dict(PPO_SETTINGS)
+    steps = {algo: RL_STEPS[algo][1 if quick else 0] for algo in RL_STEPS}
+    if quick:
+        steps["ppo"] = ppo["n_steps"] * RL_ENVS
+
+    def residual_env() -> Any:
+        wrapper = {"base": "fs", "scale": 15.0, "action_repeat": 10}
+        return make_training_env("batched", RL_ENVS, 0, wrapper, {}, folder / "monitor",
+                                 {"info_keywords": DEFAULT_INFO_KEYWORDS})  # fmt: skip
+
+    def pendulum_env() -> Any:
+        return make_vec_env("Pendulum-v1", n_envs=RL_ENVS, seed=0)
+
+    def workload(algo: str, make_env: Callable[[], Any]) -> Callable[[], tuple[float, int]]:
+        env = make_env()
+        if algo == "ppo":
+            model = PPO("MlpPolicy", env, seed=0, device="cpu", policy_kwargs={"net_arch": {"pi": [64, 64], "vf": [64, 64]}},
+                        **ppo)  # fmt: skip
+        else:
+            model = SAC("MlpPolicy", env, seed=0, device="cpu", policy_kwargs={"net_arch": [64, 64]}, **SAC_SETTINGS)
+
+        def run() -> tuple[float, int]:
+            t0 = time.perf_counter()
+            model.learn(steps[algo], reset_num_timesteps=False)
+            return time.perf_counter() - t0, steps[algo]
+
+        return run
+
+    out = []
+    for algo in ("ppo", "sac"):
+        out.append(_Workload(f"{algo}/residual_fs", workload(algo, residual_env)))
+        out.append(_Workload(f"{algo}/pendulum", workload(algo, pendulum_env)))
+    return out
+
+
 # --- the run ---------------------------------------------------------------------------------
 def _machine() -> dict[str, Any]:
     import gymnasium
@@ -316,6 +465,7 @@ def run_bench(
     threads: int = 1,
     quick: bool = False,
     log: Callable[[str], None] = print,
+    workload_repeats: int | None = None,
 ) -> dict[str, Any]:
     """Run every case interleaved; returns the results (the JSON of ``--json``).
 
@@ -323,8 +473,11 @@ def run_bench(
     :param repeats: interleaved repeats (the medians are over them).
     :param block_seconds: duration of one timed block of a case (s).
     :param threads: threads of the batched env's ``abaInParallel``.
-    :param quick: recorded in the settings (the test run).
+    :param quick: the short preset: small workloads (a 4-episode robustness chunk, short RL runs), whose
+        targets then do not apply.
     :param log: progress messages.
+    :param workload_repeats: interleaved repeats of the workloads (robustness, RL throughput); default
+        3, 1 with ``quick``.
     """
     import gymnasium as gym
 
@@ -377,6 +530,13 @@ def run_bench(
             case.sample()
         seconds, steps = episode()
         episodes.append(seconds)
+    workloads = _robustness_workloads(quick) + _rl_workloads(quick)
+    rounds = int(workload_repeats or (1 if quick else 3))
+    log(f"timing {len(workloads)} workloads (robustness episodes, RL training), {rounds} interleaved repeats ...")
+    for _ in range(rounds):
+        for workload in workloads:
+            workload.sample()
+    rates = {w.name: w.rate for w in workloads}
     by_name = {case.name: case for case in cases}
 
     def entry(case: _Case) -> dict[str, float]:
@@ -407,6 +567,20 @@ def run_bench(
             for name in BENCH_CONTROLLERS
         },
         "fs_episode": {"seconds": statistics.median(episodes), "steps": steps},
+        "robustness": {
+            "batched_episodes_per_s": rates["robustness/batched"],
+            "single_episodes_per_s": rates["robustness/single"],
+            "chunk": ROBUSTNESS_EPISODES["chunk"][1 if quick else 0],
+        },
+        "rl": {
+            algo: {
+                "residual_fs_agent_steps_per_s": rates[f"{algo}/residual_fs"],
+                "pendulum_agent_steps_per_s": rates[f"{algo}/pendulum"],
+                "n_envs": RL_ENVS,
+            }
+            for algo in RL_STEPS
+        },
+        "workload_repeats": rounds,
     }
     result["targets"] = _targets(result)
     return result
@@ -417,23 +591,36 @@ def _targets(r: dict[str, Any]) -> dict[str, Any]:
     single = r["single_env"]["us_per_env_step"]
     reacher = r["peers"]["Reacher-v5"]
     values = {
-        "batched_us_per_env_step": r["batched"][n]["us_per_env_step"],
+        "batched_over_floor": r["batched"][n]["us_per_env_step"] / r["pinocchio"]["batched_aba_us_per_env_step"],
         "batched_over_sync": r["sync"][n]["us_per_env_step"] / r["batched"][n]["us_per_env_step"],
         "single_over_reacher": reacher["us_per_env_step"] / single if "us_per_env_step" in reacher else None,
         "single_over_pinocchio": single / r["pinocchio"]["single_step_us"],
         "fs_episode_seconds": r["fs_episode"]["seconds"],
     }
     at = {name: int(n) for name in values}
+    at.update({name: 1 for name in ("single_over_reacher", "single_over_pinocchio", "fs_episode_seconds")})
     for name, c in r["controllers"].items():
         values[f"{name}_single_over_env"] = c["single_us_per_predict"] / single
         at[f"{name}_single_over_env"] = 1
         values[f"{name}_batched_over_env"] = c["batched_us_per_env"] / r["batched"][str(c["batched_n"])]["us_per_env_step"]
         at[f"{name}_batched_over_env"] = c["batched_n"]
+    rob, rl = r["robustness"], r["rl"]
+    values["robustness_over_single"] = rob["batched_episodes_per_s"] / rob["single_episodes_per_s"]
+    at["robustness_over_single"] = rob["chunk"]
+    for algo in RL_STEPS:
+        e = rl[algo]
+        values[f"{algo}_over_pendulum"] = e["residual_fs_agent_steps_per_s"] / e["pendulum_agent_steps_per_s"]
+        at[f"{algo}_over_pendulum"] = e["n_envs"]
+    quick = r["settings"]["quick"]
     out: dict[str, Any] = {}
     for name, (op, bound, what) in TARGETS.items():
         value = values[name]
+        defined = TARGET_SIZES[name]
         met = None if value is None else (value <= bound if op == "<=" else value >= bound)
-        out[name] = {"value": value, "target": f"{op} {bound:g}", "met": met, "what": what, "n": at[name]}
+        if at[name] != defined or (quick and name in WORKLOAD_TARGETS):
+            met = None  # measured at another size than the target's (or --quick's short workloads): does not apply
+        out[name] = {"value": value, "target": f"{op} {bound:g}", "met": met, "what": what, "n": at[name],
+                     "defined_at": defined}  # fmt: skip
     return out
 
 
@@ -471,12 +658,20 @@ def format_table(r: dict[str, Any]) -> str:
         lines.append(f"{name + ' predict':<28} {c['single_us_per_predict']:>12.2f}")
         lines.append(f"{name + ' predict N=' + str(c['batched_n']):<28} {c['batched_us_per_env']:>12.2f}")
     lines.append(f"{'FS episode (s, 4 s sim)':<28} {r['fs_episode']['seconds']:>12.3f}")
+    rob = r["robustness"]
+    lines.append(f"{'robustness episodes/s':<28} {rob['batched_episodes_per_s']:>12.2f}  batched chunk of {rob['chunk']}")
+    lines.append(f"{'':<28} {rob['single_episodes_per_s']:>12.2f}  single-env episodes")
+    for algo, e in r["rl"].items():
+        lines.append(f"{algo.upper() + ' agent steps/s':<28} {e['residual_fs_agent_steps_per_s']:>12.0f}  residual over FS, "
+                     f"{e['n_envs']} batched envs")  # fmt: skip
+        lines.append(f"{'':<28} {e['pendulum_agent_steps_per_s']:>12.0f}  Pendulum-v1 x {e['n_envs']}")
     width = max(26, *(len(name) for name in r["targets"]))
     lines += ["", f"{'target':<{width}} {'measured':>10} {'target':>8}  met"]
     for name, t in r["targets"].items():
         value = "n/a" if t["value"] is None else f"{t['value']:.2f}"
         met = "n/a" if t["met"] is None else ("yes" if t["met"] else "NO")
-        lines.append(f"{name:<{width}} {value:>10} {t['target']:>8}  {met}   ({t['what']}, N={t['n']})")
+        where = f"target at {_size_label(name)} = {t['defined_at']}, measured at {t['n']}"
+        lines.append(f"{name:<{width}} {value:>10} {t['target']:>8}  {met:<4} ({t['what']}; {where})")
     return "\n".join(lines)
 
 
@@ -501,7 +696,9 @@ def plot(r: dict[str, Any], path: str) -> None:
     ax.axhline(r["pinocchio"]["single_step_us"], color="tab:gray", ls="-.", lw=1, label="Pinocchio calls of a step")
     ax.plot([r["pinocchio"]["batched_n"]], [r["pinocchio"]["batched_aba_us_per_env_step"]], "v", color="tab:green",
             label="2 abaInParallel per env-step")  # fmt: skip
-    ax.axhline(TARGETS["batched_us_per_env_step"][1], color="tab:green", lw=0.8, alpha=0.5, label="target 3 us")
+    bound = TARGETS["batched_over_floor"][1]
+    ax.plot([r["pinocchio"]["batched_n"]], [bound * r["pinocchio"]["batched_aba_us_per_env_step"]], "_", color="tab:green",
+            ms=14, label=f"target: {bound:g} x the abaInParallel floor")  # fmt: skip
     ax.set_xscale("log", base=2)
     ax.set_yscale("log")
     ax.set_xlabel("number of envs N")

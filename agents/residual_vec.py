@@ -155,15 +155,16 @@ class ResidualVecEnv(BatchedVecEnvBase):
         truncated = np.zeros(n, dtype=bool)
         total = np.zeros(n)
         early: dict[int, dict[str, Any]] = {}  # the last env step's info of envs that ended before the last call
-        obs, info = self._obs, {}
+        obs = self._obs
         for k in range(rule.action_repeat):
             hold = ended.copy() if ended.any() else None
             active = None if hold is None else ~hold
             command = rule.command(obs, active)
-            obs, reward, term, trunc, info = venv.step(command, hold)
-            # held envs report reward 0 and no step keys (zeros): the sums stay exact
+            obs, reward, term, trunc = venv.advance(command, hold)
+            # held envs report reward 0 and add nothing to the sums (record masks them)
             total += reward
-            rule.record(reward, info, info["position_error"], active)
+            terms = venv.reward_terms
+            rule.record(reward, terms, terms["position_error"], active)
             end = term | trunc
             if end.any():
                 terminated |= term
@@ -172,11 +173,11 @@ class ResidualVecEnv(BatchedVecEnvBase):
                 if ended.all():
                     break
                 if k < rule.action_repeat - 1:
-                    rows = info_row_dicts(info, n, self.info_keys)
+                    rows = info_row_dicts(venv.step_info(), n, self.info_keys)
                     for i in np.flatnonzero(end).tolist():
                         early[i] = rows[i]
         rule.end_agent_step()
-        infos = info_row_dicts(info, n, self.info_keys)
+        infos = info_row_dicts(venv.step_info(), n, self.info_keys)
         for i, row in early.items():
             infos[i] = row
         columns: dict[str, list[Any]] = {}

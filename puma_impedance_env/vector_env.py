@@ -265,6 +265,7 @@ class PumaImpedanceVectorEnv(ConfigParameters, VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, n)
         self.obs_index: dict[str, slice] = dict(OBS_INDEX)
         self._autoreset = np.zeros(n, dtype=bool)
+        self._last_step: tuple[Any, ...] | None = None
         self._info_slices = [(name, OBS_INDEX[name]) for name in _VECTOR_NAMES]
         self._renderers: dict[int, Any] = {}
         self._needs_reset = True
@@ -372,6 +373,7 @@ class PumaImpedanceVectorEnv(ConfigParameters, VectorEnv):
         self.simulator.reset(rows, [seeds[i] for i in rows.tolist()])
         self._autoreset[rows] = False
         self._needs_reset = False
+        self._last_step = None
         info = self._signal_info()
         if not mask.all():
             info = select_info_rows(info, mask)
@@ -391,6 +393,54 @@ class PumaImpedanceVectorEnv(ConfigParameters, VectorEnv):
             truncated (N,) bool, info.
         :raises ValueError: for a bad action or ``hold`` (nothing is changed).
         """
+        obs, reward, terminated, truncated = self._advance(actions, hold)
+        info = self.step_info()
+        done = terminated | truncated
+        if self.autoreset_mode == AutoresetMode.SAME_STEP and done.any():
+            obs, info = self._reset_same_step(obs, info, done)
+        if self.render_mode == "human":
+            self.render()
+        return obs, reward, terminated, truncated, info
+
+    def advance(
+        self, actions: np.ndarray, hold: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`step` without building the info dict: ``(obs, reward, terminated, truncated)``.
+
+        The step is the same (:meth:`step` is this plus :meth:`step_info`); the info of
+        the last step can still be had from :meth:`step_info`, and its reward terms from
+        :attr:`reward_terms`.  For a caller that reads the info only at some steps (the
+        residual layer reads it once per agent step).  Not with ``SAME_STEP`` autoreset,
+        whose reset needs the terminal step's info (``ValueError``).
+        """
+        if self.autoreset_mode == AutoresetMode.SAME_STEP:
+            raise ValueError("advance() does not support autoreset_mode=SAME_STEP (its reset reports the info): use step()")
+        obs, reward, terminated, truncated = self._advance(actions, hold)
+        if self.render_mode == "human":
+            self.render()
+        return obs, reward, terminated, truncated
+
+    @property
+    def reward_terms(self) -> dict[str, np.ndarray]:
+        """The last step's reward terms and errors, (N,) each: the info's ``reward_*``, ``position_error`` and
+        ``orientation_error`` (held sub-envs keep their last values here; the info reports 0 for them)."""
+        r_pos, r_ori, r_volt, r_rate, pos_err, ori_err = self.simulator.terms
+        return {
+            "reward_position": r_pos,
+            "reward_orientation": r_ori,
+            "reward_voltage": r_volt,
+            "reward_voltage_rate": r_rate,
+            "position_error": pos_err,
+            "orientation_error": ori_err,
+        }
+
+    def _advance(
+        self, actions: np.ndarray, hold: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The step itself, in every mode (``SAME_STEP``'s reset is left to :meth:`step`).
+
+        Remembers what :meth:`step_info` reports.
+        """
         if self._needs_reset:
             raise ResetNeeded("Cannot call PumaImpedanceVectorEnv.step() before calling reset()")
         held = self._check_hold(hold)
@@ -406,7 +456,7 @@ class PumaImpedanceVectorEnv(ConfigParameters, VectorEnv):
         sim = self.simulator
         u, saturated, codes = sim.step(a, held, resetting)
         obs = sim.signals.astype(np.float32)
-        r_pos, r_ori, r_volt, r_rate, pos_err, ori_err = sim.terms
+        r_pos, r_ori, r_volt, r_rate = sim.terms[:4]
         reward = r_pos + r_ori + r_volt
         if self.config.reward_weights.voltage_rate > 0.0:
             reward += r_rate
@@ -418,15 +468,28 @@ class PumaImpedanceVectorEnv(ConfigParameters, VectorEnv):
         if held is not None:
             reward[held] = 0.0
             truncated[held] = False
+        quiet = held  # sub-envs without the step's keys: held and autoreset ones
+        if resetting is not None:
+            reward[resetting] = 0.0
+            terminated[resetting] = False
+            truncated[resetting] = False
+            quiet = resetting if held is None else resetting | held
+        self._last_step = (u, saturated, codes, quiet, resetting)
+        done = terminated | truncated
+        if mode != AutoresetMode.SAME_STEP:
+            self._autoreset = done if held is None else done | (self._autoreset & held)
+        return obs, reward, terminated, truncated
+
+    def step_info(self) -> dict[str, Any]:
+        """The info of the last :meth:`step` / :meth:`advance` (before a ``SAME_STEP`` reset), built now."""
+        if self._last_step is None:
+            raise RuntimeError("step_info(): no step since the last reset (or set_state)")
+        u, saturated, codes, quiet, resetting = self._last_step
+        sim = self.simulator
         step_info = {
             "voltage": u.copy(),
             "saturated": saturated,
-            "reward_position": r_pos,
-            "reward_orientation": r_ori,
-            "reward_voltage": r_volt,
-            "reward_voltage_rate": r_rate,
-            "position_error": pos_err,
-            "orientation_error": ori_err,
+            **self.reward_terms,
             "termination_reason": sim.reason_texts(codes),
             "f_ext_mean": sim.plant.integrator.impulse / self.config.dt,
         }
@@ -437,28 +500,13 @@ class PumaImpedanceVectorEnv(ConfigParameters, VectorEnv):
             for i, balance in enumerate(sim.energy_balances()):
                 self._add_info(step_info, {"energy": balance}, i)
         info = self._signal_info()
-        quiet = held  # sub-envs without the step's keys: held and autoreset ones
-        if resetting is not None:
-            reward[resetting] = 0.0
-            terminated[resetting] = False
-            truncated[resetting] = False
-            quiet = resetting if held is None else resetting | held
         if quiet is None:
             info.update(step_info)
         else:
             info.update(select_info_rows(step_info, ~quiet))
         if resetting is not None:
             self._add_reset_info(info, np.flatnonzero(resetting))
-        done = terminated | truncated
-        if mode == AutoresetMode.SAME_STEP and done.any():
-            obs, info = self._reset_same_step(obs, info, done)
-        elif held is None:
-            self._autoreset = done
-        else:
-            self._autoreset = done | (self._autoreset & held)
-        if self.render_mode == "human":
-            self.render()
-        return obs, reward, terminated, truncated, info
+        return info
 
     # --- state ------------------------------------------------------------------------------------
     def get_state(self, index: int | None = None) -> "VectorEnvState | EnvState":
@@ -507,6 +555,7 @@ class PumaImpedanceVectorEnv(ConfigParameters, VectorEnv):
             renderer.clear_trail()
         self._autoreset[:] = state.autoreset
         self._needs_reset = False
+        self._last_step = None
 
     def _check_index(self, index: Any) -> int:
         if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not 0 <= index < self.num_envs:

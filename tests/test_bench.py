@@ -13,7 +13,7 @@ def test_bench_quick_writes_the_json_and_the_plot(tmp_path, capsys):
     assert cli.main(["bench", "--quick", "--json", str(out), "--plot", str(figure)]) == 0
     result = json.loads(out.read_text())
     assert {"machine", "settings", "single_env", "batched", "sync", "batched_randomized", "peers", "pinocchio",
-            "fs_controller", "controllers", "fs_episode", "targets"} <= set(result)  # fmt: skip
+            "fs_controller", "controllers", "fs_episode", "robustness", "rl", "targets"} <= set(result)  # fmt: skip
     assert result["settings"]["quick"] is True
     ns = [str(n) for n in result["settings"]["num_envs"]]
     assert list(result["batched"]) == ns and list(result["sync"]) == ns
@@ -30,12 +30,25 @@ def test_bench_quick_writes_the_json_and_the_plot(tmp_path, capsys):
         assert c["single_us_per_predict"] > 0 and c["batched_us_per_env"] > 0 and c["batched_n"] == int(ns[-1])
     assert result["fs_episode"]["steps"] == 4000 and result["fs_episode"]["seconds"] > 0
     assert set(result["targets"]) == {
-        "batched_us_per_env_step", "batched_over_sync", "single_over_reacher", "single_over_pinocchio",
-        "fs_episode_seconds",
+        "batched_over_floor", "batched_over_sync", "single_over_reacher", "single_over_pinocchio",
+        "fs_episode_seconds", "robustness_over_single", "ppo_over_pendulum", "sac_over_pendulum",
         *(f"{name}_{kind}_over_env" for name in ("fs", "fs_no_corrective", "voltage") for kind in ("single", "batched")),
     }  # fmt: skip
     for target in result["targets"].values():
-        assert {"value", "target", "met", "what", "n"} <= set(target)
+        assert {"value", "target", "met", "what", "n", "defined_at"} <= set(target)
+    targets = result["targets"]
+    # --quick measures at other sizes than the targets': those targets do not apply (never a "NO")
+    for name in ("batched_over_floor", "batched_over_sync", "robustness_over_single", "ppo_over_pendulum"):
+        assert targets[name]["met"] is None, name
+    assert targets["batched_over_floor"]["defined_at"] == 256 and targets["batched_over_floor"]["n"] == int(ns[-1])
+    floor = result["pinocchio"]["batched_aba_us_per_env_step"]
+    assert targets["batched_over_floor"]["value"] == result["batched"][ns[-1]]["us_per_env_step"] / floor
+    rob = result["robustness"]
+    assert rob["batched_episodes_per_s"] > 0 and rob["single_episodes_per_s"] > 0
+    assert targets["robustness_over_single"]["value"] == rob["batched_episodes_per_s"] / rob["single_episodes_per_s"]
+    for algo in ("ppo", "sac"):
+        e = result["rl"][algo]
+        assert e["n_envs"] == 8 and e["residual_fs_agent_steps_per_s"] > 0 and e["pendulum_agent_steps_per_s"] > 0
     for name in ("fs", "fs_no_corrective", "voltage"):  # the ratios, at the N they are defined at
         t = result["targets"][f"{name}_single_over_env"]
         assert t["n"] == 1 and t["target"] == "<= 1"
@@ -45,3 +58,7 @@ def test_bench_quick_writes_the_json_and_the_plot(tmp_path, capsys):
     assert figure.stat().st_size > 0
     printed = capsys.readouterr().out
     assert "batched N=" in printed and "SyncVectorEnv N=" in printed and "target" in printed
+    for line in printed.splitlines():  # a target measured at another size than its own prints n/a, never NO
+        if line.startswith(("batched_over_floor ", "batched_over_sync ", "robustness_over_single ")):
+            assert " n/a " in line and " NO " not in line, line
+    assert "target at N = 256, measured at 4" in printed

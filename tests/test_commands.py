@@ -8,11 +8,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from agents.cli import main
 from controllers.experiments.reproduce import run_reproduction
-from controllers.experiments.robustness import run_robustness
+from controllers.experiments.robustness import STUDY, run_robustness
 
 
 def _files(folder: Path) -> dict[str, bytes]:
@@ -53,6 +54,7 @@ def test_reproduce_writes_figures_and_tables(tmp_path):
     table = (tmp_path / "metrics.md").read_text()
     assert "FS controller" in table and "voltage law (9)" in table
     assert "1e-05" in (tmp_path / "sensitivity.md").read_text()
+    assert "## Verdicts" in table and [v["claim"] for v in payload["verdicts"]] == ["a", "b", "c", "ff"]
 
 
 def test_robustness_runs_paired_randomized_episodes(tmp_path):
@@ -63,7 +65,7 @@ def test_robustness_runs_paired_randomized_episodes(tmp_path):
     assert payload["randomization"]["wall_stiffness"] == [0.5, 2.0]
     with open(tmp_path / "episodes.csv") as fh:
         detail = list(csv.DictReader(fh))
-    assert len(detail) == 4 * 3
+    assert len(detail) == 4 * len(STUDY)
     # paired: the same seeds give the same plants for every controller
     plants: dict[str, set] = {}
     for d in detail:
@@ -75,11 +77,18 @@ def test_robustness_runs_paired_randomized_episodes(tmp_path):
     assert summary["failures"]["terminated"]["n"] == 4
     assert (tmp_path / "robustness.png").stat().st_size > 10_000 and (tmp_path / "parameters.png").stat().st_size > 10_000
     assert "noise on" in (tmp_path / "robustness.md").read_text()
+    # a second run with other settings would change the results: refused, nothing written, unless --overwrite
+    before = (tmp_path / "robustness.json").read_bytes()
+    assert main([*args[:2], "3", *args[3:]]) == 2
+    assert (tmp_path / "robustness.json").read_bytes() == before
+    assert main(args) == 0  # the same settings: the same bytes, rewritten
+    assert main([*args[:2], "3", *args[3:], "--overwrite"]) == 0
+    assert json.loads((tmp_path / "robustness.json").read_text())["episodes"] == 3
 
 
 def test_robustness_does_not_depend_on_how_the_chunks_are_spread(tmp_path):
     """The same study in process and through Ray (two workers): byte-identical statistics and episodes."""
-    from controllers.experiments.robustness import run_robustness
+    from controllers.experiments.robustness import STUDY, run_robustness
 
     common = dict(episodes=4, noise="off", controllers=("fs",), chunk_size=2, randomization={"wall_stiffness": (0.5, 2)})
     run_robustness(tmp_path / "serial", **common)
@@ -163,3 +172,69 @@ def test_robustness_twice_writes_the_same_bytes(tmp_path):
     assert _files(tmp_path) == first
     assert b"elapsed" not in first["robustness.json"] and b"wall_clock" not in first["robustness.json"]
     assert _png_has_no_timestamp_or_software(first["robustness.png"])
+
+
+def test_failure_by_range_against_a_direct_count():
+    from scipy.stats import binomtest
+
+    from controllers.experiments.robustness import PARAMETERS, failure_by_range
+
+    rng = np.random.default_rng(0)
+    rows = [{key: float(rng.uniform(0, 10)) for key, _ in PARAMETERS} for _ in range(23)]
+    failed = [r["resistance"] > 7.0 for r in rows]
+    groups = failure_by_range(rows, failed, bins=5)["resistance"]
+    ordered = sorted(rows, key=lambda r: r["resistance"])
+    sizes = [5, 5, 5, 4, 4]  # (23 episodes in 5 groups of equal count, the larger first)
+    start = 0
+    for g, size in zip(groups, sizes):
+        part = ordered[start : start + size]
+        start += size
+        assert g["low"] == part[0]["resistance"] and g["high"] == part[-1]["resistance"]
+        k = sum(r["resistance"] > 7.0 for r in part)
+        exact = binomtest(k, size).proportion_ci(confidence_level=0.95, method="exact")
+        assert g["p"] == k / size and g["k"] == k and g["n"] == size
+        assert g["ci_low"] == pytest.approx(exact.low, abs=1e-9) and g["ci_high"] == pytest.approx(exact.high, abs=1e-9)
+
+
+def test_each_controller_is_held_to_what_it_is_designed_to_follow():
+    from controllers.experiments.robustness import Chunk, run_chunk
+    from controllers.registry import CONTROLLERS
+
+    assert CONTROLLERS["fs"].tracks == "reference" and CONTROLLERS["fs_no_corrective"].tracks == "reference"
+    assert CONTROLLERS["fs_ff"].tracks == "target" and CONTROLLERS["voltage"].tracks == "target"
+    for name, key in (("fs", "rms_error_reference"), ("fs_ff", "rms_error_target")):
+        row = run_chunk(Chunk(name, False, (1000,), (("wall_stiffness", (0.5, 2.0)),)))[0]
+        assert row["tracking_error"] == row[key]
+
+
+def test_reproduction_verdicts_follow_the_metrics():
+    from controllers.experiments.reproduce import verdicts
+
+    def run(**kw):
+        base = {"saturation_percent": [0.0] * 6, "dominant_frequency": [1.0] * 6, "peak_current": [10.0] * 6,
+                "rms_error_target": 7e-3, "rms_error_reference": 1.5e-3, "max_error_reference": 2e-3,
+                "mean_voltage_step": 0.06, "peak_force": 60.0}  # fmt: skip
+        base.update(kw)
+        return base
+
+    sensitivity = [{"gamma": 1e-5, "rms_error_reference": 1.5e-3}]
+    m = {"voltage": run(saturation_percent=[30.0] * 6, dominant_frequency=[45.0] * 6), "fs": run(),
+         "fs_no_corrective": run(rms_error_reference=1.7e-3), "fs_ff": run(rms_error_target=1.5e-3)}  # fmt: skip
+    got = {v["claim"]: v["verdict"] for v in verdicts(m, sensitivity)}
+    assert got == {"a": "reproduced", "b": "reproduced", "c": "reproduced in part", "ff": "holds"}
+    m["voltage"] = run(saturation_percent=[1.0] * 6, dominant_frequency=[45.0] * 6)  # no saturation: no failure shown
+    m["fs"] = run(rms_error_reference=4e-3)  # twice the paper's error
+    m["fs_no_corrective"] = run(rms_error_reference=8e-3)  # a marked rise
+    m["fs_ff"] = run(rms_error_target=6e-3)  # no better than FS
+    got = {v["claim"]: v["verdict"] for v in verdicts(m, sensitivity)}
+    assert got == {"a": "not reproduced", "b": "not reproduced", "c": "reproduced", "ff": "does not hold"}
+
+
+def test_failure_onset_brackets_a_threshold():
+    from controllers.experiments.robustness import PARAMETERS, failure_onset
+
+    values = [0.5, 1.0, 1.5, 2.0, 2.5]
+    rows = [{key: v for key, _ in PARAMETERS} for v in values]
+    onset = failure_onset(rows, [v >= 1.5 for v in values])["motor_constant"]
+    assert onset == {"failed_min": 1.5, "failed_max": 2.5, "passed_min": 0.5, "passed_max": 1.0}
+    assert failure_onset(rows, [False] * 5)["resistance"]["failed_min"] is None

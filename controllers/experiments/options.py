@@ -11,7 +11,12 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+import tempfile
 from pathlib import Path
+from typing import Callable, TypeVar
+
+_T = TypeVar("_T")
 
 __all__ = [
     "CommandError",
@@ -19,7 +24,9 @@ __all__ = [
     "positive_int",
     "nonnegative_int",
     "positive_float",
+    "nonnegative_float",
     "check_writable_file",
+    "write_outputs",
 ]
 
 
@@ -68,6 +75,17 @@ def positive_float(text: str) -> float:
     return value
 
 
+def nonnegative_float(text: str) -> float:
+    """A finite number >= 0 (argparse type)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
+    return value
+
+
 def check_writable_file(path: str | Path | None, option: str) -> None:
     """Refuse an output file whose folder does not exist (before a long computation would fail to write it)."""
     if path is None:
@@ -77,3 +95,36 @@ def check_writable_file(path: str | Path | None, option: str) -> None:
         raise CommandError(f"{option}: the folder {folder} does not exist")
     if Path(path).is_dir():
         raise CommandError(f"{option}: {path} is a folder, not a file")
+
+
+def write_outputs(out: str | Path, produce: Callable[[Path], _T], overwrite: bool = False) -> _T:
+    """Run ``produce(folder)`` into a fresh folder beside ``out``, then move its files into ``out``.
+
+    A file already in ``out`` is replaced only if the new one has the same bytes (regenerating a
+    committed result loses nothing) or with ``overwrite``; otherwise nothing is written and
+    :class:`CommandError` names the files that would change.  Files of ``out`` that ``produce``
+    does not write are left alone.
+
+    :param out: the output folder (created).
+    :param produce: writes the outputs into the folder it is given; its result is returned.
+    :param overwrite: replace files that differ.
+    """
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise CommandError(f"--out {out} is a file, not a folder")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=out.parent, prefix=f".{out.name}-") as tmp:
+        staging = Path(tmp)
+        result = produce(staging)
+        files = sorted(p.relative_to(staging) for p in staging.rglob("*") if p.is_file())
+        changed = [rel for rel in files if (out / rel).is_file() and (out / rel).read_bytes() != (staging / rel).read_bytes()]
+        if changed and not overwrite:
+            shown = ", ".join(str(rel) for rel in changed[:5]) + (" ..." if len(changed) > 5 else "")
+            raise CommandError(
+                f"{out} already holds different results ({shown}): nothing written; use --out elsewhere, or --overwrite"
+            )
+        for rel in files:
+            target = out / rel
+            target.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(staging / rel, target)
+    return result

@@ -24,9 +24,9 @@ import numpy as np
 from puma_impedance_env.reporting import format_value, markdown_table, write_json
 
 from ..registry import CONTROLLERS, make_controller
-from .options import nonnegative_int
+from .options import nonnegative_int, write_outputs
 
-__all__ = ["RUNS", "run_reproduction", "add_parser"]
+__all__ = ["RUNS", "CLAIMS", "run_reproduction", "verdicts", "add_parser"]
 
 #: the runs of the reproduction: registered controller names (labels from the registry)
 RUNS: tuple[str, ...] = ("voltage", "fs", "fs_no_corrective", "fs_transpose", "fs_ff")
@@ -83,14 +83,73 @@ def run_reproduction(out: Path, seed: int = 0, runs: tuple[str, ...] = RUNS, max
         "v_max": env.motor.v_max,
     }
     _figures(out, runs, records, reference, context)
+    _arm_picture(out / "arm.png", seed)
     sensitivity = _gamma_sensitivity(seed, max_steps)
     (out / "sensitivity.md").write_text(_sensitivity_table(sensitivity))
     payload = {"scenario": "PumaImpedance-v0 defaults (paper, section 4)", "seed": seed, "context": context,
                "runs": {name: {"label": CONTROLLERS[name].label, **m} for name, m in metrics.items()},
                "gamma_sensitivity": sensitivity}  # fmt: skip
+    payload["verdicts"] = verdicts(metrics, sensitivity) if set(VERDICT_RUNS) <= set(metrics) else []
     write_json(out / "metrics.json", payload)
-    (out / "metrics.md").write_text(_table(runs, metrics, context))
+    (out / "metrics.md").write_text(_table(runs, metrics, context) + _verdict_table(payload["verdicts"]))
     return payload
+
+
+#: the runs the verdicts compare
+VERDICT_RUNS: tuple[str, ...] = ("voltage", "fs", "fs_no_corrective", "fs_ff")
+#: the paper's claims and the project's row beyond it: (key, claim); the verdicts are computed from the metrics
+CLAIMS: tuple[tuple[str, str], ...] = (
+    ("a", "the earlier voltage law (9) cannot be used in practice (saturation, chattering)"),
+    ("b", "the FS controller tracks with a steady-state error around 2e-3 m, smooth voltages, no saturation"),
+    ("c", "removing the FS corrective term degrades the tracking markedly (figures 9-10)"),
+    ("ff", "beyond the paper: FS with feedforward follows the target impedance x_t itself, as smoothly"),
+)
+#: thresholds of the verdicts: chattering (Hz), saturation (% of steps), smooth voltages (V per step),
+#: the paper's steady-state error (m), a marked degradation (relative rise of RMS ||x - xr||)
+CHATTER_HZ, SATURATING_PERCENT, SMOOTH_STEP_V, PAPER_ERROR_M, MARKED_RISE = 10.0, 5.0, 0.5, 2.5e-3, 0.5
+
+
+def verdicts(m: dict[str, dict[str, Any]], sensitivity: list[dict[str, Any]]) -> list[dict[str, str]]:
+    """One verdict per claim of :data:`CLAIMS` (``reproduced``, ``reproduced in part`` or ``not reproduced``), with
+    the sentence of evidence, from the runs' metrics and the Gamma sensitivity."""
+    v, fs, nc, ff = (m[k] for k in VERDICT_RUNS)
+    out = []
+    saturating = max(v["saturation_percent"])
+    freq = max(v["dominant_frequency"])
+    ok = saturating > SATURATING_PERCENT and freq > CHATTER_HZ
+    out.append(("a", "reproduced" if ok else "not reproduced",
+                f"the voltages swing rail to rail at up to {freq:.0f} Hz, motors saturate up to {saturating:.0f} % of "
+                f"the time, currents reach {max(v['peak_current']):.0f} A (FS: {max(fs['peak_current']):.0f} A); its "
+                f"position error stays bounded (RMS ||x - x_t|| {1e3 * v['rms_error_target']:.2f} mm): the failure is in "
+                "the actuation"))  # fmt: skip
+    err, step, sat = fs["rms_error_reference"], fs["mean_voltage_step"], max(fs["saturation_percent"])
+    ok = err <= PAPER_ERROR_M and step <= SMOOTH_STEP_V and sat == 0.0
+    out.append(("b", "reproduced" if ok else "not reproduced",
+                f"RMS ||x - xr|| {1e3 * err:.2f} mm (max {1e3 * fs['max_error_reference']:.2f} mm), "
+                f"{step:.3f} V mean change per period, {sat:.0f} % saturation, peak force {fs['peak_force']:.1f} N"))  # fmt: skip
+    rise = nc["rms_error_reference"] / fs["rms_error_reference"] - 1.0
+    best = min(sensitivity, key=lambda r: r["rms_error_reference"])
+    verdict = "reproduced" if rise >= MARKED_RISE else "reproduced in part" if rise > 0 else "not reproduced"
+    out.append(("c", verdict,
+                f"without it RMS ||x - xr|| rises from {1e3 * fs['rms_error_reference']:.2f} to "
+                f"{1e3 * nc['rms_error_reference']:.2f} mm ({100 * rise:+.0f} %); with the paper's Gamma = 1e-5 the FS "
+                f"weights barely adapt in two laps (best Gamma of the sensitivity table: {best['gamma']:.0e}, "
+                f"{1e3 * best['rms_error_reference']:.2f} mm)"))  # fmt: skip
+    late = ff["rms_error_target"] < 0.5 * fs["rms_error_target"] and ff["mean_voltage_step"] <= 2 * fs["mean_voltage_step"]
+    out.append(("ff", "holds" if late else "does not hold",
+                f"RMS ||x - x_t|| {1e3 * ff['rms_error_target']:.2f} mm against the paper's law's "
+                f"{1e3 * fs['rms_error_target']:.2f} mm, {ff['mean_voltage_step']:.3f} V per period against "
+                f"{fs['mean_voltage_step']:.3f} V, saturation {max(ff['saturation_percent']):.2f} % of the worst "
+                "motor's steps (only while starting from rest)"))  # fmt: skip
+    claims = dict(CLAIMS)
+    return [{"claim": key, "statement": claims[key], "verdict": verdict, "evidence": evidence} for key, verdict, evidence in out]
+
+
+def _verdict_table(rows: list[dict[str, str]]) -> str:
+    if not rows:
+        return ""
+    body = [[f"({r['claim']}) {r['statement']}", f"**{r['verdict']}**", r["evidence"].replace("|", "\\|")] for r in rows]
+    return "\n## Verdicts\n\n" + markdown_table(["claim", "verdict", "evidence"], body)
 
 
 #: adaptation gains of the sensitivity table (the paper's is 1e-5)
@@ -213,6 +272,27 @@ def _figures(out: Path, runs: dict, records: dict, reference: dict, context: dic
     _save(fig, out / "voltages_zoom.png")
 
 
+#: the step of the picture of the arm: t = 0.5 s, the deepest point of the circle, in contact
+PICTURE_STEP = 500
+
+
+def _arm_picture(path: Path, seed: int) -> None:
+    """The env's own rendering (``render_mode="rgb_array"``) of the FS controller's run at :data:`PICTURE_STEP`."""
+    import gymnasium as gym
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    env = gym.make("PumaImpedance-v0", render_mode="rgb_array", render_every=PICTURE_STEP)
+    controller = make_controller("fs", env)
+    obs, _ = env.reset(seed=seed)
+    for _ in range(PICTURE_STEP):
+        obs, *_ = env.step(controller.predict(obs)[0])
+    plt.imsave(path, env.render(), metadata={"Software": None})
+    env.close()
+
+
 def _save(fig: Any, path: Path) -> None:
     import matplotlib.pyplot as plt
 
@@ -232,12 +312,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default="docs/reproduction", help="output directory (default: %(default)s)")
     p.add_argument("--seed", type=nonnegative_int, default=0,
                    help="reset seed (default: %(default)s; the nominal scenario is deterministic)")  # fmt: skip
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace results in OUT that differ from the new ones (by default an OUT whose files would "
+                   "change is refused, nothing written; identical files are rewritten)")  # fmt: skip
     p.set_defaults(func=_main)
 
 
 def _main(args: argparse.Namespace) -> int:
     out = Path(args.out)
-    payload = run_reproduction(out, seed=args.seed)
+    payload = write_outputs(out, lambda folder: run_reproduction(folder, seed=args.seed), args.overwrite)
     print((out / "metrics.md").read_text())
     for name, m in payload["runs"].items():
         print(f"{name:>18}: RMS |x - xr| = {1e3 * m['rms_error_reference']:.2f} mm, "

@@ -17,10 +17,16 @@ result does not depend on how they were spread.
 **Statistics** per controller and noise setting, over the episodes: mean with its 95 %
 Student-t interval, percentiles 5/50/95/99 and the worst case of every metric; failure
 probabilities with exact (Clopper-Pearson) 95 % intervals: terminated early, any motor
-saturated more than 5 % of the time, peak contact force above ``force_bound``, RMS
-``||x - xr||`` above ``error_bound``; and, per randomized parameter, Spearman's rank
-correlation with the RMS error (which parameter drives it), with scatter plots of the
-error against the wall stiffness, the resistance and the motor constant.
+saturated more than 5 % of the time, peak contact force above ``force_bound``, RMS tracking
+error above ``error_bound``; per randomized parameter, Spearman's rank correlation with the
+RMS tracking error (which parameter drives it), with scatter plots of the error against the
+wall stiffness, the resistance and the motor constant; and, per parameter, the probability of
+any failure in five equal-count groups of its range (where robustness ends).
+
+The **tracking error** holds each controller to what it is designed to follow (the registry's
+``tracks``): the paper's FS controller to its reference model (22) ``xr``, which lags ``x_t`` by
+design; the voltage law (9) and FS with feedforward to the target impedance ``x_t`` itself.
+Both RMS errors are in the tables too.
 
 Writes ``robustness.json`` (settings and statistics), ``robustness.md`` (tables),
 ``episodes.csv`` (one row per episode: metrics and plant), ``robustness.png`` (box plots)
@@ -51,7 +57,7 @@ from puma_impedance_env.reporting import (
 
 from ..registry import CONTROLLERS, make_controller
 from .jobs import EXECUTORS, run_jobs
-from .options import nonnegative_int, positive_float, positive_int
+from .options import nonnegative_int, positive_float, positive_int, write_outputs
 
 __all__ = [
     "STUDY",
@@ -67,11 +73,12 @@ __all__ = [
 ]
 
 #: the registered controllers the study runs by default
-STUDY: tuple[str, ...] = ("fs", "fs_no_corrective", "voltage")
+STUDY: tuple[str, ...] = ("fs", "fs_ff", "fs_no_corrective", "voltage")
 #: defaults of the study
 DEFAULT_EPISODES = 1000
 DEFAULT_SEED = 1000
-DEFAULT_CHUNK = 50
+#: episodes per batched job: large enough that the batched env's per-call cost is spread thin
+DEFAULT_CHUNK = 200
 #: a motor counts as saturating when it is at the rail more than this share of the steps (%)
 SATURATION_LIMIT = 5.0
 #: failure bounds: peak contact force (N) and RMS ||x - xr|| (m)
@@ -80,6 +87,7 @@ DEFAULT_ERROR_BOUND = 5e-3
 
 #: scalar metrics of an episode: (key, label, scale, unit, worst is the largest)
 SUMMARY_METRICS: tuple[tuple[str, str, float, str, bool], ...] = (
+    ("tracking_error", "RMS tracking error (what the controller is designed to follow)", 1e3, "mm", True),
     ("rms_error_reference", "RMS \\|x - xr\\|", 1e3, "mm", True),
     ("rms_error_target", "RMS \\|x - x_t\\|", 1e3, "mm", True),
     ("max_error_reference", "max \\|x - xr\\|", 1e3, "mm", True),
@@ -96,8 +104,12 @@ FAILURES: tuple[tuple[str, str], ...] = (
     ("terminated", "terminated early"),
     ("saturating", f"a motor saturated > {SATURATION_LIMIT:g} % of the time"),
     ("force_above", "peak contact force above the bound"),
-    ("error_above", "RMS \\|x - xr\\| above the bound"),
+    ("error_above", "RMS tracking error above the bound"),
 )
+#: the event "any of the failures above"
+ANY_FAILURE = "any failure"
+#: bins of the failure probability against each parameter (equal counts of episodes)
+RANGE_BINS = 5
 #: the sensor-noise settings: off, on, or both in turn
 NOISE_SETTINGS: tuple[str, ...] = ("off", "on", "both")
 #: the randomization ranges the command line can set (fields of DomainRandomization) and their help
@@ -180,6 +192,9 @@ def run_chunk(chunk: Chunk) -> list[dict[str, Any]]:
         for key, *_ in SUMMARY_METRICS:
             if key in m:
                 row[key] = m[key]
+        tracked = CONTROLLERS[chunk.controller].tracks
+        row["tracking_error"] = m["rms_error_reference"] if tracked == "reference" else m["rms_error_target"]
+        row["tracks"] = tracked
         row["max_saturation_percent"] = float(max(m["saturation_percent"]))
         row["max_voltage_any"] = float(max(m["max_voltage"]))
         row["steps"] = int(m["steps"])
@@ -209,11 +224,11 @@ def _events(row: dict[str, Any], force_bound: float, error_bound: float) -> dict
         "terminated": bool(row["termination_reason"]),
         "saturating": row["max_saturation_percent"] > SATURATION_LIMIT,
         "force_above": row["peak_force"] > force_bound,
-        "error_above": row["rms_error_reference"] > error_bound,
+        "error_above": row["tracking_error"] > error_bound,
     }
 
 
-def summarize(rows: Sequence[dict[str, Any]], force_bound: float, error_bound: float) -> dict[str, Any]:
+def summarize(rows: Sequence[dict[str, Any]], force_bound: float, error_bound: float, bins: int = RANGE_BINS) -> dict[str, Any]:
     """The statistics of one controller and noise setting over its episodes (see the module doc)."""
     out: dict[str, Any] = {"episodes": len(rows), "metrics": {}, "failures": {}, "rank_correlation": {}}
     for key, _, _, _, worst_high in SUMMARY_METRICS:
@@ -228,9 +243,50 @@ def summarize(rows: Sequence[dict[str, Any]], force_bound: float, error_bound: f
     events = [_events(r, force_bound, error_bound) for r in rows]
     for key, _ in FAILURES:
         out["failures"][key] = clopper_pearson(sum(e[key] for e in events), len(events)).as_dict()
-    error = [r["rms_error_reference"] for r in rows]
+    error = [r["tracking_error"] for r in rows]
     for key, _ in PARAMETERS:
         out["rank_correlation"][key] = rank_correlation([r[key] for r in rows], error)
+    failed = [any(e.values()) for e in events]
+    out["failure_by_range"] = failure_by_range(rows, failed, bins)
+    out["failure_onset"] = failure_onset(rows, failed)
+    return out
+
+
+def failure_onset(rows: Sequence[dict[str, Any]], failed: Sequence[bool]) -> dict[str, dict[str, float | None]]:
+    """Per parameter: the smallest and largest value among the episodes with a failure and among those without.
+
+    In a one-parameter sweep (every other parameter nominal) these bracket where the controller
+    starts failing (e.g. no failure up to ``passed_max``, failures from ``failed_min`` on).
+    """
+    out: dict[str, dict[str, float | None]] = {}
+    for key, _ in PARAMETERS:
+        bad = [r[key] for r, f in zip(rows, failed) if f]
+        good = [r[key] for r, f in zip(rows, failed) if not f]
+        out[key] = {"failed_min": min(bad, default=None), "failed_max": max(bad, default=None),
+                    "passed_min": min(good, default=None), "passed_max": max(good, default=None)}  # fmt: skip
+    return out
+
+
+def failure_by_range(rows: Sequence[dict[str, Any]], failed: Sequence[bool], bins: int = RANGE_BINS) -> dict[str, Any]:
+    """Per randomized parameter: the episodes sorted by it, cut into ``bins`` groups of equal count, and in each
+    the parameter's range and the probability of any failure with its exact 95 % interval (where robustness ends).
+
+    :param rows: the episodes (their parameters).
+    :param failed: per episode, whether any failure event occurred.
+    """
+    out: dict[str, Any] = {}
+    n = len(rows)
+    for key, _ in PARAMETERS:
+        values = np.array([r[key] for r in rows], dtype=float)
+        order = np.argsort(values, kind="stable")
+        groups = []
+        for part in np.array_split(order, min(bins, n)):
+            if len(part) == 0:
+                continue
+            k = int(sum(failed[i] for i in part.tolist()))
+            groups.append({"low": float(values[part].min()), "high": float(values[part].max()),
+                           **clopper_pearson(k, len(part)).as_dict()})  # fmt: skip
+        out[key] = groups
     return out
 
 
@@ -248,6 +304,7 @@ def run_robustness(
     force_bound: float = DEFAULT_FORCE_BOUND,
     error_bound: float = DEFAULT_ERROR_BOUND,
     progress: bool = False,
+    range_bins: int = RANGE_BINS,
 ) -> dict[str, Any]:
     """Run the study and write its files into ``out`` (see the module doc); returns the JSON payload.
 
@@ -262,8 +319,9 @@ def run_robustness(
     :param address: a Ray cluster to join (implies ``"ray"``).
     :param workers: CPUs of a local Ray cluster.
     :param force_bound: the peak-force failure bound (N).
-    :param error_bound: the RMS-error failure bound (m).
+    :param error_bound: the failure bound on the RMS tracking error (m).
     :param progress: a progress bar over the jobs.
+    :param range_bins: groups of the failure probability against each parameter.
     """
     from puma_impedance_env import DomainRandomization, SensorNoise
 
@@ -284,7 +342,8 @@ def run_robustness(
     grouped: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for chunk, rows in zip(chunks, results):
         grouped.setdefault((chunk.controller, chunk.setting), []).extend(rows)
-    summary = {f"{name}|{setting}": summarize(rows, force_bound, error_bound) for (name, setting), rows in grouped.items()}
+    summary = {f"{name}|{setting}": summarize(rows, force_bound, error_bound, range_bins)
+               for (name, setting), rows in grouped.items()}  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)
     payload = {
         "episodes": episodes,
@@ -296,6 +355,7 @@ def run_robustness(
         "saturation_limit_percent": SATURATION_LIMIT,
         "force_bound": force_bound,
         "error_bound": error_bound,
+        "range_bins": range_bins,
         "summary": summary,
     }
     write_json(out / "robustness.json", payload)
@@ -368,7 +428,7 @@ def _tables(payload: dict[str, Any], grouped: dict) -> str:
             cells.append(f"{100 * f['p']:.1f} [{100 * f['ci_low']:.1f}, {100 * f['ci_high']:.1f}]")
         rows.append([label] + cells)
     lines.append(markdown_table(["event"] + header[2:], rows))
-    lines.append("## What drives the error: Spearman rank correlation of RMS \\|x - xr\\| with each parameter\n")
+    lines.append("## What drives the error: Spearman rank correlation of the RMS tracking error with each parameter\n")
     rows = []
     for key, label in PARAMETERS:
         cells = []
@@ -377,6 +437,40 @@ def _tables(payload: dict[str, Any], grouped: dict) -> str:
             cells.append("–" if not math.isfinite(r["rho"]) else f"{r['rho']:+.2f} (p {r['p_value']:.1g})")
         rows.append([label] + cells)
     lines.append(markdown_table(["parameter"] + header[2:], rows))
+    lines.append(
+        f"## Where robustness ends: probability of any failure, % [exact 95 % CI], against each parameter\n\n"
+        f"The episodes of a column sorted by the parameter and cut into {payload['range_bins']} groups of equal count; a cell is "
+        "the group's range of the parameter and its failure probability."
+        + (" Noise-off columns (the noise-on ones are in robustness.json, `failure_by_range`).\n"
+           if any(c[1] == "noise off" for c in columns) and any(c[1] == "noise on" for c in columns) else "\n")
+    )
+    shown = [c for c in columns if c[1] == "noise off"] or columns
+    for c in shown:
+        ranges = summary[f"{c[0]}|{c[1]}"]["failure_by_range"]
+        width = max(len(v) for v in ranges.values())
+        rows = []
+        for key, label in PARAMETERS:
+            scale, digits = (1e-3, 3) if key == "wall_stiffness" else (1e3, 3) if key == "wall_offset" else (1.0, 3)
+            cells = [f"{format_value(g['low'], scale, digits)}–{format_value(g['high'], scale, digits)}: "
+                     f"{100 * g['p']:.0f} [{100 * g['ci_low']:.0f}, {100 * g['ci_high']:.0f}]" for g in ranges[key]]  # fmt: skip
+            rows.append([label.replace("(N/m)", "(kN/m)").replace("(m)", "(mm)")] + cells + [""] * (width - len(cells)))
+        lines.append(f"### {_label(*c)}\n")
+        lines.append(markdown_table(["parameter"] + [f"group {i + 1}" for i in range(width)], rows))
+    lines.append("## Failure onset: each parameter's range over the episodes without any failure and over those with one\n\n"
+                 "In a one-parameter sweep (the other parameters nominal) this brackets where failures begin.\n")  # fmt: skip
+    rows = []
+    for key, label in PARAMETERS:
+        scale = 1e-3 if key == "wall_stiffness" else 1e3 if key == "wall_offset" else 1.0
+        cells = []
+        for c in shown:
+            o = summary[f"{c[0]}|{c[1]}"]["failure_onset"][key]
+
+            def span(lo: float | None, hi: float | None) -> str:
+                return "none" if lo is None else f"{format_value(lo, scale)}–{format_value(hi, scale)}"
+
+            cells.append(f"passed {span(o['passed_min'], o['passed_max'])}; failed {span(o['failed_min'], o['failed_max'])}")
+        rows.append([label.replace("(N/m)", "(kN/m)").replace("(m)", "(mm)")] + cells)
+    lines.append(markdown_table(["parameter"] + [_label(*c) for c in shown], rows))
     return "\n".join(lines)
 
 
@@ -387,7 +481,7 @@ def _boxplots(path: Path, grouped: dict, ranges: dict) -> None:
     import matplotlib.pyplot as plt
 
     panels = (
-        ("rms_error_reference", "RMS |x - xr| (mm)", 1e3),
+        ("tracking_error", "RMS tracking error (mm)", 1e3),
         ("rms_error_target", "RMS |x - x_t| (mm)", 1e3),
         ("peak_force", "peak contact force (N)", 1.0),
         ("max_saturation_percent", "time saturated, worst motor (%)", 1.0),
@@ -422,14 +516,15 @@ def _parameter_plots(path: Path, grouped: dict) -> None:
     for ax, (key, title) in zip(axes, panels):
         for k, name in enumerate(names):
             rows = grouped.get((name, "noise off"), [])
-            ax.scatter([r[key] for r in rows], [1e3 * r["rms_error_reference"] for r in rows], s=4, alpha=0.5,
+            ax.scatter([r[key] for r in rows], [1e3 * r["tracking_error"] for r in rows], s=4, alpha=0.5,
                        color=f"C{k}", label=CONTROLLERS[name].label)  # fmt: skip
-        ax.set(xlabel=title, ylabel="RMS |x - xr| (mm)", yscale="log")
+        ax.set(xlabel=title, ylabel="RMS tracking error (mm)", yscale="log")
         if key == "wall_stiffness":
             ax.set_xscale("log")
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8, markerscale=3)
-    fig.suptitle("What drives the error (noise off): RMS |x - xr| against the randomized parameters", fontsize=11)
+    fig.suptitle("What drives the error (noise off): RMS tracking error (xr for FS, x_t for FS with feedforward and the "
+                 "voltage law) against the randomized parameters", fontsize=10)  # fmt: skip
     fig.tight_layout()
     fig.savefig(path, dpi=90, metadata={"Software": None})
     plt.close(fig)
@@ -461,8 +556,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--address", default=None, help="an existing Ray cluster to spread the jobs over (implies --executor ray)")
     p.add_argument("--force-bound", type=positive_float, default=DEFAULT_FORCE_BOUND, help="failure bound on the peak force, N (default: %(default)s)")
     p.add_argument("--error-bound", type=positive_float, default=1e3 * DEFAULT_ERROR_BOUND,
-                   help="failure bound on RMS |x - xr|, mm (default: %(default)s)")  # fmt: skip
+                   help="failure bound on the RMS tracking error (|x - xr| for FS, |x - x_t| for FS with "
+                   "feedforward and the voltage law), mm (default: %(default)s)")  # fmt: skip
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--range-bins", type=positive_int, default=RANGE_BINS,
+                   help="groups of equal count of the failure probability against each parameter (default: %(default)s)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace results in --out that differ from the new ones (by default an --out whose files "
+                   "would change is refused, nothing written; identical files are rewritten)")  # fmt: skip
     ranges = DomainRandomization()
     g = p.add_argument_group("randomization ranges (relative factors unless noted)")
     for name, what in RANGE_OPTIONS:
@@ -481,10 +582,10 @@ def _main(args: argparse.Namespace) -> int:
     controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
     executor = "ray" if (args.workers or args.address) else args.executor
     out = Path(args.out)
-    payload = run_robustness(
-        out, args.episodes, args.seed, args.noise, overrides, controllers, args.chunk_size, executor, args.address,
-        args.workers, args.force_bound, args.error_bound / 1e3, progress=not args.no_progress,
-    )  # fmt: skip
+    payload = write_outputs(out, lambda folder: run_robustness(
+        folder, args.episodes, args.seed, args.noise, overrides, controllers, args.chunk_size, executor, args.address,
+        args.workers, args.force_bound, args.error_bound / 1e3, progress=not args.no_progress, range_bins=args.range_bins,
+    ), args.overwrite)  # fmt: skip
     print((out / "robustness.md").read_text())
     print(f"{payload['episodes']} episodes per column; wrote {out}/")
     return 0
