@@ -17,6 +17,10 @@ from puma_impedance_env.registration import ENV_ID
 
 __all__ = [
     "CONDITIONS",
+    "CONDITION_SPECS",
+    "TRAINING_CONDITIONS",
+    "HELD_OUT_CONDITIONS",
+    "STOCHASTIC_CONDITIONS",
     "EVAL_CALLBACK_SEED",
     "HELD_OUT_SEED",
     "condition_kwargs",
@@ -25,19 +29,49 @@ __all__ = [
     "SeedCycle",
 ]
 
-#: evaluation conditions: nominal plant, or domain randomization with sensor noise.
-CONDITIONS: tuple[str, ...] = ("nominal", "randomized")
+#: condition name -> (``gym.make`` keyword arguments, what it is).  ``nominal`` and ``randomized`` are the
+#: training conditions; the others are held out: no policy ever trains on them.
+CONDITION_SPECS: dict[str, tuple[dict[str, Any], str]] = {
+    "nominal": ({}, "the nominal plant and wall (5 kN/m at 0.55 m), no sensor noise"),
+    "randomized": (
+        {"randomization": True, "sensor_noise": True},
+        "domain randomization (motor R, L, Km = Kb x0.7-1.3, link masses x0.8-1.2, wall 2-20 kN/m at 0.55 +- 0.02 m) "
+        "with sensor noise",
+    ),
+    "stiff_wall": ({"wall_stiffness": 2.0e4, "wall_position": 0.53}, "held out: a stiff, close wall, 20 kN/m at 0.53 m"),
+    "soft_wall": ({"wall_stiffness": 2.0e3, "wall_position": 0.56}, "held out: a soft, far wall, 2 kN/m at 0.56 m"),
+    "beyond_ranges": (
+        {
+            "randomization": {
+                "resistance": (1.4, 1.4),
+                "motor_constant": (1.4, 1.4),
+                "link_mass": (1.3, 1.3),
+                "inductance": None,
+                "wall_stiffness": None,
+                "wall_position": None,
+            }
+        },
+        "held out: a plant beyond the training ranges, R and Km = Kb x1.4, link masses x1.3 (nominal wall, no noise)",
+    ),
+}
+#: evaluation conditions, in table order.
+CONDITIONS: tuple[str, ...] = tuple(CONDITION_SPECS)
+#: the conditions a policy may train on (``--randomize`` picks the second).
+TRAINING_CONDITIONS: tuple[str, ...] = ("nominal", "randomized")
+#: the conditions never seen in training.
+HELD_OUT_CONDITIONS: tuple[str, ...] = tuple(c for c in CONDITIONS if c not in TRAINING_CONDITIONS)
+#: the conditions whose episodes differ from seed to seed (the others are deterministic: one episode tells all).
+STOCHASTIC_CONDITIONS: tuple[str, ...] = ("randomized",)
 EVAL_CALLBACK_SEED = 900_000
 HELD_OUT_SEED = 1_000_000
 
 
 def condition_kwargs(condition: str) -> dict[str, Any]:
-    """``gym.make`` keyword arguments of a condition (``"nominal"`` or ``"randomized"``)."""
-    if condition == "nominal":
-        return {}
-    if condition == "randomized":
-        return {"randomization": True, "sensor_noise": True}
-    raise ValueError(f"condition must be one of {CONDITIONS}, got {condition!r}")
+    """``gym.make`` keyword arguments of a condition (one of :data:`CONDITIONS`)."""
+    if condition not in CONDITION_SPECS:
+        raise ValueError(f"condition must be one of {', '.join(CONDITIONS)}, got {condition!r}")
+    kwargs, _ = CONDITION_SPECS[condition]
+    return {k: (dict(v) if isinstance(v, dict) else v) for k, v in kwargs.items()}
 
 
 def make_env(env_kwargs: dict[str, Any] | None = None) -> gym.Env:

@@ -18,7 +18,9 @@ from typing import Any, Callable, Iterable, Sequence
 
 import gymnasium as gym
 
-from puma_impedance_env.evaluation import Policy, episode_metrics, run_episode
+from puma_impedance_env.evaluation import Policy, episode_metrics, run_batched_episodes, run_episode
+
+from puma_impedance_env.registration import REGISTRATION
 
 from .envs import CONDITIONS, HELD_OUT_SEED, condition_kwargs, make_env
 from controllers.registry import CONTROLLERS, make_controller
@@ -40,6 +42,8 @@ __all__ = [
 ]
 
 PolicyFactory = Callable[[gym.Env], Policy]
+#: env steps of an evaluation episode: the registered env's time limit (4 s at 1 kHz)
+EPISODE_STEPS: int = REGISTRATION["max_episode_steps"]
 
 #: metrics of the Markdown tables: key -> (column label, scale, digits).
 TABLE_METRICS: dict[str, tuple[str, float, int]] = {
@@ -92,26 +96,46 @@ def scalar_metrics(metrics: dict[str, Any]) -> dict[str, float]:
     return out
 
 
-def evaluate_episodes(factory: PolicyFactory, episodes: int, seed: int, condition: str) -> list[dict[str, Any]]:
-    """Per-episode metrics of a policy on held-out seeds.
+def evaluate_episodes(
+    factory: PolicyFactory, episodes: int, seed: int, condition: str, batched: bool = True
+) -> list[dict[str, Any]]:
+    """Per-episode metrics of a policy on held-out seeds (episode ``j``: ``HELD_OUT_SEED + seed + j``).
 
-    :param factory: builds the policy on the evaluation env.
+    :param factory: builds the policy on the evaluation env (with ``batched``: on the vector env
+        of all the episodes, so the policy must take a batch, as the classical controllers and
+        :class:`~agents.residual.ResidualPolicy` do).
     :param episodes: number of episodes (>= 1).
-    :param seed: first held-out seed offset (episode ``j``: ``HELD_OUT_SEED + seed + j``).
-    :param condition: ``"nominal"`` or ``"randomized"``.
+    :param seed: first held-out seed offset.
+    :param condition: one of :data:`~agents.envs.CONDITIONS`.
+    :param batched: run every episode at once on the batched env
+        (:func:`~puma_impedance_env.evaluation.run_batched_episodes`: the same episodes as one
+        by one, to the batched kernel's rounding, about 1e-12, for a policy that answers a batch
+        row by row as it answers one observation); ``False``: one single env, episode after episode.
     """
-    if int(episodes) != episodes or episodes < 1:
+    if isinstance(episodes, bool) or int(episodes) != episodes or episodes < 1:
         raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
-    env = make_env(condition_kwargs(condition))
-    policy = factory(env)
+    kwargs = condition_kwargs(condition)
+    seeds = [HELD_OUT_SEED + int(seed) + j for j in range(int(episodes))]
+    if batched:
+        from gymnasium.vector import AutoresetMode
+
+        from puma_impedance_env.vector_env import PumaImpedanceVectorEnv
+
+        venv = PumaImpedanceVectorEnv(len(seeds), max_episode_steps=EPISODE_STEPS, autoreset_mode=AutoresetMode.DISABLED,
+                                      **kwargs)  # fmt: skip
+        records = run_batched_episodes(venv, factory(venv), seeds)
+        venv.close()
+    else:
+        env = make_env(kwargs)
+        policy = factory(env)
+        records = [run_episode(env, policy, seed=s) for s in seeds]
+        env.close()
     rows = []
-    for j in range(int(episodes)):
-        episode_seed = HELD_OUT_SEED + int(seed) + j
-        metrics = episode_metrics(run_episode(env, policy, seed=episode_seed))
+    for episode_seed, record in zip(seeds, records):
+        metrics = episode_metrics(record)
         metrics.update(scalar_metrics(metrics))
         metrics["seed"] = episode_seed
         rows.append(metrics)
-    env.close()
     return rows
 
 
@@ -173,7 +197,7 @@ def evaluate_to_files(
     :param spec: ``"fs"``, ``"voltage"`` or a model ``.zip``.
     :param episodes: episodes per condition.
     :param seed: held-out seed offset.
-    :param conditions: subset of ``("nominal", "randomized")``.
+    :param conditions: names among :data:`~agents.envs.CONDITIONS`.
     :param out: folder for ``evaluation.json`` and ``evaluation.md`` (``None``: write nothing).
     :param base: override of a model's base.
     :param algo: algorithm of a model without ``run.json``.

@@ -243,10 +243,15 @@ class ResidualRule:
         return command
 
     def record(self, reward: np.ndarray, info_terms: dict[str, np.ndarray], position_error: np.ndarray, active: np.ndarray | None = None) -> None:
-        """Add one env step's rewards (N,) (0 where not ``active``) to the agent-step and episode sums."""
-        for key in REWARD_TERMS:
-            self.sums[key] += info_terms[key]
-        self.position_error_sum += position_error
+        """Add one env step's reward terms (N,) each to the agent-step and episode sums (only the ``active`` rows)."""
+        if active is None:
+            for key in REWARD_TERMS:
+                self.sums[key] += info_terms[key]
+            self.position_error_sum += position_error
+        else:
+            for key in REWARD_TERMS:
+                self.sums[key] += np.where(active, info_terms[key], 0.0)
+            self.position_error_sum += np.where(active, position_error, 0.0)
         taken = 1 if active is None else active
         self.steps += taken
         self.episode_steps += taken
@@ -376,12 +381,18 @@ class ResidualPolicy:
     """A trained residual agent plus its base as one SB3-shaped 1 kHz policy on the bare env (:class:`ResidualRule`).
 
     ``predict`` is called once per env step (like the classical controllers): the base
-    runs every call, on that call's observation; every ``action_repeat`` calls the agent
-    sees the :class:`~agents.observation.AgentObservation` (with the base command of the
-    previous call, zeros at an episode's first call) and picks a new residual, held in
-    between.  The voltages are those :class:`ResidualWrapper` would execute, so
-    ``run_episode(env, ResidualPolicy(...))`` reproduces a wrapped rollout step for step.
-    Single observations only (67,).
+    runs every call, on that call's observation; every ``action_repeat`` calls of an
+    episode the agent sees the :class:`~agents.observation.AgentObservation` (with the
+    base command of the previous call, zeros at an episode's first call) and picks a new
+    residual, held in between.  The voltages are those :class:`ResidualWrapper` would
+    execute, so ``run_episode(env, ResidualPolicy(...))`` reproduces a wrapped rollout step
+    for step.
+
+    On a batched env (``num_envs`` N, taken from the env) ``predict`` takes the N
+    observations (N, 67) (with N = 1 also one observation (67,), answered in the same
+    shape) with ``episode_start`` (N,) and keeps every row's episode apart
+    (its own agent-step phase, held residual and base state); the agent sees the rows whose
+    agent step begins, as one batch.
 
     :param env: the bare env in any form (or its ``EnvConfig``) the policy runs on.
     :param agent: an object with SB3's ``predict`` (an SB3 model); ``None`` gives the zero residual.
@@ -390,6 +401,7 @@ class ResidualPolicy:
     :param action_repeat: as for :class:`ResidualWrapper`.
     :param base_kwargs: as for :class:`ResidualWrapper`.
     :param deterministic: ask the agent for its deterministic action (default).
+    :param num_envs: rows per call; default the env's ``num_envs`` (1 for a single env).
     """
 
     def __init__(
@@ -401,39 +413,62 @@ class ResidualPolicy:
         action_repeat: int = DEFAULT_ACTION_REPEAT,
         base_kwargs: dict[str, Any] | None = None,
         deterministic: bool = True,
+        num_envs: int | None = None,
     ) -> None:
         self.agent = agent
-        self.rule = ResidualRule(env, base, scale, action_repeat, 1, base_kwargs)
+        n = int(getattr(env, "num_envs", 1) if num_envs is None else num_envs)
+        if n < 1:
+            raise ValueError(f"num_envs must be >= 1, got {num_envs!r}")
+        self.num_envs = n
+        self.rule = ResidualRule(env, base, scale, action_repeat, n, base_kwargs)
         self.deterministic = bool(deterministic)
         v = self.rule.config.motor.v_max
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(67,), dtype=np.float32)
         self.action_space = spaces.Box(-v, v, shape=(6,), dtype=np.float32)
+        self._count = np.zeros(n, dtype=np.int64)
         self.reset()
 
     base = property(lambda self: self.rule.base)
     action_repeat = property(lambda self: self.rule.action_repeat)
 
     def reset(self) -> None:
-        """Forget the episode: the next call starts a new one."""
+        """Forget the episodes: the next call starts new ones."""
         self.rule.begin()
-        self._count = 0
+        self._count[:] = 0
 
     def predict(
         self, observation: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = True
     ) -> tuple[np.ndarray, Any]:
         obs = np.asarray(observation)
-        if obs.shape != self.observation_space.shape:
-            raise ValueError(f"ResidualPolicy takes one observation of shape {self.observation_space.shape}, got {obs.shape}")
-        start = bool(np.asarray(episode_start).reshape(-1)[0]) if episode_start is not None else obs[0] == 0.0
-        if start:
-            self.reset()
+        n = self.num_envs
+        single = obs.shape == (67,)
+        if obs.shape != (n, 67) and not (single and n == 1):
+            what = "one observation (67,) or (1, 67)" if n == 1 else f"{n} observations (one per env), shape ({n}, 67)"
+            raise ValueError(f"ResidualPolicy takes {what}, got shape {obs.shape}")
+        batch = obs.reshape(n, 67)
+        if episode_start is None:
+            starts = batch[:, 0] == 0.0  # (the time entry: 0 at a reset)
+        else:
+            starts = np.asarray(episode_start, dtype=bool).reshape(-1)
+            if starts.size == 1 and n > 1:
+                starts = np.repeat(starts, n)
+            if starts.shape != (n,):
+                raise ValueError(f"episode_start must have one entry per env ({n}), got shape {np.shape(episode_start)}")
         rule = self.rule
-        batch = obs[None]
-        if self._count % rule.action_repeat == 0:
-            if self.agent is None:
-                rule.decide(np.zeros(6))
+        if starts.any():
+            if starts.all():
+                self.reset()
             else:
-                raw, _ = self.agent.predict(rule.observation(batch)[0], deterministic=self.deterministic)
-                rule.decide(raw)
+                rule.begin(starts)
+                self._count[starts] = 0
+        deciding = self._count % rule.action_repeat == 0
+        if deciding.any():
+            if self.agent is None:
+                raw = np.zeros((n, 6))
+            else:
+                seen = rule.observation(batch)
+                raw, _ = self.agent.predict(seen[0] if n == 1 else seen, deterministic=self.deterministic)
+            rule.decide(np.asarray(raw).reshape(n, 6), None if deciding.all() else deciding)
         self._count += 1
-        return rule.command(batch)[0], state
+        command = rule.command(batch)
+        return (command[0] if single else command), state

@@ -55,10 +55,14 @@ __all__ = [
     "make_training_env",
     "DEFAULT_INFO_KEYWORDS",
     "VEC_ENVS",
+    "MAX_ACTION_REPEAT",
 ]
 
 #: what a run directory holds (removed by ``overwrite`` before a new run writes there)
 RUN_OUTPUTS: tuple[str, ...] = ("run.json", "model.zip", "checkpoints", "best", "eval", "monitor", "tb")
+
+#: the largest ``action_repeat`` of a training run (the agent at 50 Hz; 1 is the env's 1 kHz)
+MAX_ACTION_REPEAT = 20
 
 #: ways to run several training envs (``TrainConfig.vec_env``).
 VEC_ENVS: tuple[str, ...] = ("batched", "dummy", "subproc")
@@ -93,7 +97,11 @@ class TrainConfig:
         They train on the same envs (same seeds, same transitions).
     :param randomize: train (and run the ``EvalCallback``) under domain randomization and sensor noise.
     :param scale: residual authority (V); ``None``: the hyperparameters' for a base, ``v_max`` for pure RL.
-    :param action_repeat: env steps per agent step; ``None``: the hyperparameters' (default 10).
+    :param action_repeat: env steps per agent step, 1 (the agent at 1 kHz) to :data:`MAX_ACTION_REPEAT`;
+        ``None``: the hyperparameters' (default 10, 100 Hz).
+    :param voltage_rate: weight of the opt-in smoothness term of the reward (``reward_weights={"voltage_rate": w}``:
+        ``-w * mean_j |u_j(k) - u_j(k-1)| / v_max`` per env step), in training and in the ``EvalCallback``; 0 (the
+        default) leaves the env's reward unchanged.
     :param hyperparams: RL Zoo YAML file; ``None``: ``agents/hyperparams/<algo>.yml``.
     :param overrides: hyperparameters replacing the file's (algorithm constructor keywords).
     :param eval_freq: agent steps between evaluations (``EvalCallback``).
@@ -117,6 +125,7 @@ class TrainConfig:
     randomize: bool = False
     scale: float | None = None
     action_repeat: int | None = None
+    voltage_rate: float = 0.0
     hyperparams: Path | None = None
     overrides: dict[str, Any] = field(default_factory=dict)
     eval_freq: int = 2000
@@ -140,6 +149,13 @@ class TrainConfig:
             value = getattr(self, name)
             if value is not None:
                 setattr(self, name, _integer(value, name, 1))
+        if self.action_repeat is not None and self.action_repeat > MAX_ACTION_REPEAT:
+            raise ValueError(f"action_repeat must be an integer in [1, {MAX_ACTION_REPEAT}] (env steps per agent step), "
+                             f"got {self.action_repeat}")  # fmt: skip
+        rate = self.voltage_rate
+        if isinstance(rate, bool) or not isinstance(rate, (int, float, np.floating, np.integer)) or not 0 <= rate < np.inf:
+            raise ValueError(f"voltage_rate must be a finite number >= 0 (reward weight), got {rate!r}")
+        self.voltage_rate = float(rate)
         for name in ("eval_freq", "eval_episodes", "torch_threads"):
             setattr(self, name, _integer(getattr(self, name), name, 1))
         for name in ("checkpoint_freq", "seed", "verbose"):
@@ -219,6 +235,8 @@ class TrainResult:
     :param eval_timesteps: agent steps of each ``EvalCallback`` evaluation.
     :param eval_returns: mean return (per episode) of each evaluation.
     :param model: the trained SB3 model (in memory).
+    :param eval_train_seconds: the training's wall clock at each evaluation, the evaluations' own time
+        excluded (s; a timing, recorded in memory only).
     """
 
     run_dir: Path
@@ -227,6 +245,7 @@ class TrainResult:
     eval_timesteps: np.ndarray
     eval_returns: np.ndarray
     model: Any = None
+    eval_train_seconds: np.ndarray | None = None
 
 
 def make_training_env(
@@ -243,7 +262,9 @@ def make_training_env(
     ``"batched"``: :class:`~agents.residual_vec.ResidualVecEnv` under a ``VecMonitor``
     (one ``batched.monitor.csv``, the same columns as the per-env files); ``"dummy"`` /
     ``"subproc"``: SB3's ``make_vec_env`` of :class:`~agents.residual.ResidualWrapper` s,
-    each under a ``Monitor`` (``<i>.monitor.csv``).
+    each under a ``Monitor`` (``<i>.monitor.csv``).  The batched env's per-env infos hold only
+    the monitor's ``info_keywords`` (and SB3's ``terminal_observation`` and ``TimeLimit.truncated``):
+    nothing in training reads the others.
 
     :param vec_env: one of :data:`VEC_ENVS`.
     :param monitor_kwargs: keyword arguments of SB3's ``Monitor`` (``"batched"``: only ``info_keywords``).
@@ -258,8 +279,10 @@ def make_training_env(
         if unsupported:
             raise ValueError(f"vec_env='batched' logs through VecMonitor, which has no {unsupported}: use 'dummy'")
         monitor_dir.mkdir(parents=True, exist_ok=True)
-        batched = ResidualVecEnv(n_envs, seed=seed, **wrapper_kwargs, **env_kwargs)
-        return VecMonitor(batched, str(monitor_dir / "batched"), tuple(monitor_kwargs.get("info_keywords", ())))
+        keywords = tuple(monitor_kwargs.get("info_keywords", ()))
+        # the learner reads no info key but the monitor's (and SB3's own, always kept): build no other
+        batched = ResidualVecEnv(n_envs, seed=seed, info_keys=keywords, **wrapper_kwargs, **env_kwargs)
+        return VecMonitor(batched, str(monitor_dir / "batched"), keywords)
     if vec_env not in VEC_ENVS:
         raise ValueError(f"vec_env must be one of {VEC_ENVS}, got {vec_env!r}")
     subproc = vec_env == "subproc" and n_envs > 1
@@ -294,11 +317,27 @@ def _initial_eval_callback() -> type:
     from stable_baselines3.common.callbacks import EvalCallback
 
     class InitialEvalCallback(EvalCallback):
-        """``EvalCallback`` that also evaluates before the first step (the untrained agent)."""
+        """``EvalCallback`` that also evaluates before the first step (the untrained agent).
+
+        It also records, at each evaluation, the training's wall clock so far without the
+        evaluations' own time (``train_seconds``, s).
+        """
 
         def _on_training_start(self) -> None:
             super()._on_training_start()
+            self.train_seconds: list[float] = []
+            self._start = time.perf_counter()
+            self._evaluating = 0.0
             self._on_step()
+
+        def _on_step(self) -> bool:
+            before = len(self.evaluations_timesteps)
+            t0 = time.perf_counter()
+            result = super()._on_step()
+            if len(self.evaluations_timesteps) > before:
+                self.train_seconds.append(t0 - self._start - self._evaluating)
+                self._evaluating += time.perf_counter() - t0
+            return result
 
     return InitialEvalCallback
 
@@ -373,7 +412,13 @@ def _plan(config: TrainConfig) -> _Plan:
     if config.action_repeat is not None:
         wrapper_kwargs["action_repeat"] = int(config.action_repeat)
     wrapper_kwargs.setdefault("action_repeat", 10)
+    repeat = wrapper_kwargs["action_repeat"]
+    if isinstance(repeat, bool) or not isinstance(repeat, int) or not 1 <= repeat <= MAX_ACTION_REPEAT:
+        raise ValueError(f"action_repeat must be an integer in [1, {MAX_ACTION_REPEAT}] (env steps per agent step), "
+                         f"got {repeat!r}")  # fmt: skip
     env_kwargs = condition_kwargs("randomized" if config.randomize else "nominal")
+    if config.voltage_rate > 0.0:
+        env_kwargs["reward_weights"] = {"voltage_rate": config.voltage_rate}
     n_envs = int(config.n_envs or hp.n_envs)
     timesteps = int(config.timesteps or hp.n_timesteps)
     vec_env = config.vec_env or ("batched" if n_envs > 1 else "dummy")
@@ -473,6 +518,7 @@ def train(config: TrainConfig) -> TrainResult:
     model: Any = None
     env: Any = None
     eval_env: Any = None
+    evaluation: Any = None
     with _Interrupt() as interrupt:
         info.save(out / "run.json")
         try:
@@ -483,18 +529,16 @@ def train(config: TrainConfig) -> TrainResult:
             eval_env = DummyVecEnv([partial(_eval_env, wrapper_kwargs, env_kwargs, eval_seeds)])
             # SB3 warns when the training env is a SubprocVecEnv and the (single) eval env a DummyVecEnv: harmless here
             warnings.filterwarnings("ignore", message="Training and eval env are not of the same type")
-            callbacks: list[Any] = [
-                _initial_eval_callback()(
-                    eval_env,
-                    n_eval_episodes=n_eval,
-                    eval_freq=max(config.eval_freq // n_envs, 1),
-                    log_path=str(out / "eval"),
-                    best_model_save_path=str(out / "best"),
-                    deterministic=True,
-                    verbose=config.verbose,
-                ),
-                interrupt.callback(),
-            ]
+            evaluation = _initial_eval_callback()(
+                eval_env,
+                n_eval_episodes=n_eval,
+                eval_freq=max(config.eval_freq // n_envs, 1),
+                log_path=str(out / "eval"),
+                best_model_save_path=str(out / "best"),
+                deterministic=True,
+                verbose=config.verbose,
+            )
+            callbacks: list[Any] = [evaluation, interrupt.callback()]
             if config.checkpoint_freq > 0:
                 callbacks.append(
                     CheckpointCallback(max(config.checkpoint_freq // n_envs, 1), str(out / "checkpoints"), name_prefix="model")
@@ -549,7 +593,8 @@ def train(config: TrainConfig) -> TrainResult:
         eval_timesteps, eval_returns = log["timesteps"], log["results"].mean(axis=1)
     else:  # (interrupted before the first evaluation)
         eval_timesteps, eval_returns = np.zeros(0, dtype=int), np.zeros(0)
-    return TrainResult(out, model_path, info, eval_timesteps, eval_returns, model)
+    seconds = np.asarray(getattr(evaluation, "train_seconds", []), dtype=float)[: len(eval_timesteps)]
+    return TrainResult(out, model_path, info, eval_timesteps, eval_returns, model, seconds)
 
 
 def _check_model_file(path: Path) -> None:

@@ -357,3 +357,52 @@ def test_mean_ci() -> None:
         mean_ci([1.0, float("nan")])
     with pytest.raises(ValueError):
         mean_ci([1.0], confidence=1.5)
+
+
+class BatchScriptedAgent(ScriptedAgent):
+    """:class:`ScriptedAgent` answering one observation (42,) or a batch (N, 42) row by row."""
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):  # noqa: ANN001, ANN201
+        return np.tanh(np.asarray(observation) @ self.W.T).astype(np.float32), state
+
+
+def test_batched_residual_evaluation_equals_episode_by_episode():
+    from agents.evaluation import evaluate_episodes
+
+    agent = BatchScriptedAgent(42)
+    factory = lambda env: ResidualPolicy(env, agent, "fs", action_repeat=7)  # noqa: E731
+    batched = evaluate_episodes(factory, 3, 0, "randomized", batched=True)
+    single = evaluate_episodes(factory, 3, 0, "randomized", batched=False)
+    assert [e["seed"] for e in batched] == [e["seed"] for e in single]
+    for b, s in zip(batched, single):
+        for key in ("return", "rms_error_target", "rms_error_reference", "peak_force", "mean_voltage_step"):
+            assert b[key] == pytest.approx(s[key], rel=1e-6, abs=1e-12), key
+    # the residual is really applied (not the base alone)
+    base = evaluate_episodes(lambda env: ResidualPolicy(env, None, "fs", action_repeat=7), 1, 0, "randomized")
+    assert abs(base[0]["return"] - batched[0]["return"]) > 1.0
+
+
+def test_batched_residual_policy_restarts_rows_on_their_own():
+    from gymnasium.vector import AutoresetMode
+
+    from puma_impedance_env import PumaImpedanceVectorEnv
+
+    venv = PumaImpedanceVectorEnv(2, autoreset_mode=AutoresetMode.DISABLED, max_episode_steps=50)
+    policy = ResidualPolicy(venv, BatchScriptedAgent(42), "fs", action_repeat=3)
+    single_env = gym.make(ENV_ID, max_episode_steps=50)
+    single = ResidualPolicy(single_env, BatchScriptedAgent(42), "fs", action_repeat=3)
+    obs, _ = venv.reset(seed=[4, 5])
+    start = np.ones(2, bool)
+    for _ in range(10):
+        action, _ = policy.predict(obs, episode_start=start)
+        start[:] = False
+        obs, *_ = venv.step(action)
+    venv.reset(options={"reset_mask": np.array([False, True])}, seed=[None, 9])
+    obs = venv.simulator.signals.astype(np.float32)
+    s_obs, _ = single_env.reset(seed=9)
+    for k in range(7):  # row 1 restarts its agent-step phase and base; it matches a fresh single policy
+        action, _ = policy.predict(obs, episode_start=np.array([False, k == 0]))
+        s_action, _ = single.predict(s_obs, episode_start=np.array([k == 0]))
+        np.testing.assert_allclose(action[1], s_action, rtol=0, atol=1e-9)
+        obs, *_ = venv.step(action)
+        s_obs, *_ = single_env.step(s_action)

@@ -138,27 +138,46 @@ def test_evaluate_rejects_base_for_a_controller() -> None:
         evaluate_to_files("fs", 1, 0, ["windy"])
 
 
-def test_quick_compare_through_ray_end_to_end(tmp_path) -> None:
+def test_compare_through_ray_equals_serial_and_regenerates_identically(tmp_path) -> None:
     pytest.importorskip("ray")
-    out = tmp_path / "compare"
-    argv = [
-        "compare", "--quick", "--out", str(out), "--timesteps", "200", "--seeds", "0,1", "--episodes", "1",
-        "--bases", "fs,none", "--eval-freq", "100", "--set", "learning_starts=100", "--num-cpus", "2",
-    ]
-    assert main(argv) == 0
+    common = [
+        "compare", "--quick", "--algos", "sac", "--bases", "fs_ff,none", "--trainings", "nominal", "--smooth-bases", "",
+        "--timesteps", "200", "--seeds", "0,1", "--episodes", "1", "--eval-freq", "100", "--n-envs", "2",
+        "--set", "sac:learning_starts=100",
+    ]  # fmt: skip
+    assert main([*common, "--out", str(tmp_path / "ray"), "--num-cpus", "2"]) == 0
+    assert main([*common, "--out", str(tmp_path / "serial"), "--executor", "serial"]) == 0
+    out = tmp_path / "ray"
     table = (out / "table.md").read_text()
-    for label in ("FS alone", "FS + residual", "voltage alone", "pure RL", "Paired difference"):
+    for label in ("FS with feedforward alone", "SAC on FS with feedforward (nominal)", "pure SAC (nominal)", "Verdicts",
+                  "Paired difference to FS with feedforward alone"):  # fmt: skip
         assert label in table
     report = json.loads((out / "results.json").read_text())
-    assert {j["name"] for j in report["jobs"]} == {"sac_fs_s0", "sac_fs_s1", "sac_none_s0", "sac_none_s1", "fs_alone", "voltage_alone"}
-    fs_res = report["summary"]["residual:fs"]["nominal"]["summary"]["return"]
-    assert fs_res["n"] == 2 and fs_res["ci95"] is not None
+    assert {j["name"] for j in report["jobs"]} == {
+        "sac_fs_ff_nominal_s0", "sac_fs_ff_nominal_s1", "sac_none_nominal_s0", "sac_none_nominal_s1",
+        "voltage_alone", "fs_alone", "fs_ff_alone",
+    }  # fmt: skip
+    entry = report["summary"]["residual:fs_ff:sac:nominal"]["stiff_wall"]
+    assert entry["unit"] == "training seeds"
+    ret = entry["summary"]["return"]
+    assert ret["n"] == 2 and ret["ci95"] is not None and ret["ci"] == [ret["mean"] - ret["ci95"], ret["mean"] + ret["ci95"]]
+    assert {"difference_to_base", "difference_to_fs_ff"} <= set(entry)
     assert (out / "learning_curves.png").stat().st_size > 10_000
-    assert (out / "runs" / "sac_fs_s0" / "model.zip").is_file()
-    assert (out / "runs" / "sac_fs_s0" / "run.json").is_file()
+    assert (out / "timings" / "learning_curves_wall_clock.png").is_file()
+    assert "duration_seconds" in json.loads((out / "timings" / "timings.json").read_text())
+    # no wall clock outside timings/, and the result does not depend on where the jobs ran
+    for name in ("results.json", "table.md", "details.md"):
+        assert (out / name).read_bytes() == (tmp_path / "serial" / name).read_bytes(), name
+    record = json.loads((out / "runs" / "sac_fs_ff_nominal_s0" / "run.json").read_text())
+    assert record["wall_clock"] is None and record["status"] == "complete"
     # a model written by compare evaluates through the evaluate command's loader
-    label, _ = policy_factory(str(out / "runs" / "sac_fs_s0" / "model.zip"))
-    assert label.startswith("sac on fs")
+    label, _ = policy_factory(str(out / "runs" / "sac_fs_ff_nominal_s0" / "model.zip"))
+    assert label.startswith("sac on fs_ff")
+    # a second run into the same folder is refused before any job runs, unless --overwrite
+    from agents.compare import CompareConfig, run_compare
+
+    with pytest.raises(ValueError, match="already holds a study"):
+        run_compare(CompareConfig(out=out, executor="serial"))
 
 
 def test_parallel_training_envs(tmp_path) -> None:
@@ -192,21 +211,3 @@ def test_batched_training_envs_through_the_command(tmp_path, capsys) -> None:
     assert len(list((tmp_path / "dummy" / "monitor").glob("*.monitor.csv"))) == 2
     with pytest.raises(ValueError, match="vec_env"):
         TrainConfig(out=tmp_path, vec_env="threads")
-
-
-def test_compare_config_errors_and_grid(tmp_path) -> None:
-    from agents.compare import QUICK, CompareConfig
-
-    with pytest.raises(ValueError, match="algo"):
-        CompareConfig(out=tmp_path, algo="dqn")
-    with pytest.raises(ValueError, match="distinct"):
-        CompareConfig(out=tmp_path, seeds=(0, 0))
-    with pytest.raises(ValueError, match="bases"):
-        CompareConfig(out=tmp_path, bases=("pid",))
-    with pytest.raises(ValueError, match="executor"):
-        CompareConfig(out=tmp_path, executor="dask")
-    names = [job.name for job in CompareConfig(out=tmp_path).jobs()]
-    assert len(names) == 11 and names[-2:] == ["fs_alone", "voltage_alone"]
-    names = [job.name for job in CompareConfig(out=tmp_path, bases=("fs_ff", "none"), seeds=(0,)).jobs()]
-    assert names == ["sac_fs_ff_s0", "sac_none_s0", "fs_alone", "voltage_alone", "fs_ff_alone"]
-    assert set(QUICK["overrides"]) == set(ALGORITHMS) and len(QUICK["seeds"]) >= 3

@@ -42,17 +42,20 @@ def test_top_level_help_lists_every_command(help_of):
 
 
 def test_compare_help_states_the_presets(help_of):
-    from agents.compare import DEFAULT, QUICK, CompareConfig
+    from agents.compare import DEFAULT, QUICK, VARIANTS
 
     text = help_of("compare")
-    seeds = ",".join(str(s) for s in QUICK["seeds"])
-    assert f"--quick the short preset: {QUICK['timesteps']} agent steps per run, seeds {seeds}," in text
-    assert f"{QUICK['episodes']} evaluation episodes per condition" in text
-    assert f"(default: {DEFAULT['timesteps']}; --quick: {QUICK['timesteps']})" in text
+    for preset in (DEFAULT, QUICK):
+        budget = ",".join(f"{a}={v}" for a, v in preset["timesteps"].items())
+        assert f"agent steps per run {budget}" in text
+        assert f"seeds {','.join(str(s) for s in preset['seeds'])}" in text
+        assert f"{preset['n_envs']} batched training envs" in text
     assert f"(default: {DEFAULT['episodes']}; --quick: {QUICK['episodes']})" in text
-    assert f"(default: {DEFAULT['eval_freq']}; --quick: {QUICK['eval_freq']})" in text
-    assert f"(default: {','.join(CompareConfig.bases)})" in text
+    assert f"(default: {','.join(DEFAULT['algos'])}; --quick: {','.join(QUICK['algos'])})" in text
     assert f"learning_starts={QUICK['overrides']['sac']['learning_starts']}" in text
+    assert f"action_repeat {VARIANTS['smooth'].action_repeat}" in text
+    for condition in ("stiff_wall", "soft_wall", "beyond_ranges"):
+        assert condition in text
 
 
 def test_bench_help_states_its_presets_and_where_targets_are_defined(help_of):

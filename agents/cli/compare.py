@@ -1,87 +1,129 @@
-"""``puma-impedance compare``: the residual-RL grid through Ray, with a table and learning curves."""
+"""``puma-impedance compare``: the residual-RL study (algorithms x bases x seeds x training conditions) through Ray."""
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any
 
-from agents.compare import CONFIG_LABELS, DEFAULT, QUICK, CompareConfig
-from agents.hyperparams import ALGORITHMS
+from agents.compare import DEFAULT, GRID_ALGOS, GRID_BASES, QUICK, VARIANTS, CompareConfig
+from agents.envs import CONDITIONS, HELD_OUT_CONDITIONS, TRAINING_CONDITIONS
+from controllers.experiments.options import positive_int
 
 from ._common import parse_overrides, parse_seeds
 
 
-def _seeds(seeds: tuple[int, ...]) -> str:
-    return ",".join(str(s) for s in seeds)
+def _names(values: Any) -> str:
+    return ",".join(str(v) for v in values)
+
+
+def _per_algo(table: dict[str, int]) -> str:
+    return ",".join(f"{algo}={value}" for algo, value in table.items())
 
 
 def _budget(preset: dict) -> str:
     """A preset in words."""
     return (
-        f"{preset['timesteps']} agent steps per run, seeds {_seeds(preset['seeds'])}, {preset['episodes']} "
-        f"evaluation episodes per condition, a learning-curve point every {preset['eval_freq']} steps"
+        f"algorithms {_names(preset['algos'])}, bases {_names(preset['bases'])}, trained {_names(preset['trainings'])}, "
+        f"seeds {_names(preset['seeds'])}, agent steps per run {_per_algo(preset['timesteps'])}, "
+        f"{preset['n_envs']} batched training envs, {preset['episodes']} evaluation episodes of the randomized condition, "
+        f"a learning-curve point every {_per_algo(preset['eval_freq'])} agent steps, smooth variant on "
+        f"{_names(preset['smooth_bases']) or 'none'}"
     )
 
 
 def _both(key: str, show=str) -> str:
-    """``(default: D; --quick: Q)`` for one budget entry of the presets."""
+    """``(default: D; --quick: Q)`` for one entry of the presets."""
     return f"(default: {show(DEFAULT[key])}; --quick: {show(QUICK[key])})"
 
 
+def _names_of(allowed: tuple[str, ...], option: str):
+    def parse(text: str) -> tuple[str, ...]:
+        values = tuple(v.strip() for v in text.split(",") if v.strip())
+        bad = [v for v in values if v not in allowed]
+        if bad:
+            raise argparse.ArgumentTypeError(f"{option}: {bad} not among {', '.join(allowed)}")
+        return values
+
+    return parse
+
+
+def _algo_numbers(text: str) -> dict[str, int] | int:
+    """``"60000"`` (every algorithm) or ``"sac=60000,ppo=150000"``."""
+    if "=" not in text:
+        return positive_int(text)
+    out: dict[str, int] = {}
+    for item in text.split(","):
+        algo, _, value = item.partition("=")
+        if algo.strip() not in GRID_ALGOS:
+            raise argparse.ArgumentTypeError(f"{algo.strip()!r} is not an algorithm ({', '.join(GRID_ALGOS)})")
+        out[algo.strip()] = positive_int(value)
+    return out
+
+
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    trained = ", ".join(label for key, label in CONFIG_LABELS.items() if key.startswith("residual:"))
-    quick_overrides = "; ".join(
-        f"{algo}: " + ", ".join(f"{k}={v}" for k, v in values.items()) for algo, values in QUICK["overrides"].items()
-    )
+    smooth = VARIANTS["smooth"]
+    overrides = "; ".join(f"{a}: " + (", ".join(f"{k}={v}" for k, v in o.items()) or "none")
+                          for a, o in DEFAULT["overrides"].items())  # fmt: skip
+    quick_overrides = "; ".join(f"{a}: " + ", ".join(f"{k}={v}" for k, v in o.items()) for a, o in QUICK["overrides"].items())
     p = sub.add_parser(
         "compare",
-        help=f"train/evaluate {{{trained}}} x seeds against the bases (Ray)",
-        description="Every run of the grid is an independent Ray job (a local cluster by default, --address for an "
-        "existing one). Writes OUT/table.md, OUT/results.json, OUT/learning_curves.png and OUT/runs/. "
-        f"Default budget: {_budget(DEFAULT)}. --quick: {_budget(QUICK)}, with the hyperparameter overrides "
-        f"{quick_overrides}. Explicit options override the preset.",
+        help="the residual-RL study: SAC, TD3, PPO on every base, nominal and randomized training, held-out tests",
+        description="Every run is an independent Ray job (a local cluster by default, --address for an existing one): "
+        "train on the batched env, then evaluate on every condition "
+        f"({', '.join(CONDITIONS)}; held out from training: {', '.join(HELD_OUT_CONDITIONS)}), beside the classical "
+        "controllers alone. Writes OUT/table.md (verdicts, tables), OUT/details.md, OUT/results.json, "
+        "OUT/learning_curves.png, OUT/timings/ (the wall-clock record) and OUT/runs/; refuses an OUT that holds a "
+        f"study unless --overwrite. Default: {_budget(DEFAULT)}; hyperparameter overrides {overrides}. "
+        f"--quick: {_budget(QUICK)}; overrides {quick_overrides}. The smooth variant trains nominal with the agent at "
+        f"action_repeat {smooth.action_repeat} and the reward's voltage_rate term at weight {smooth.voltage_rate:g}. "
+        "Explicit options override the preset.",
     )
     p.add_argument("--out", type=Path, default=Path("compare"), help="output folder (default: %(default)s)")
+    p.add_argument("--overwrite", action="store_true", help="replace the study already in --out (once the new one is done)")
     p.add_argument("--quick", action="store_true", help=f"the short preset: {_budget(QUICK)}")
-    p.add_argument("--algo", choices=ALGORITHMS, default=CompareConfig.algo, help="algorithm (default: %(default)s)")
-    p.add_argument("--timesteps", type=int, default=None, help=f"agent steps per run {_both('timesteps')}")
-    p.add_argument("--seeds", type=parse_seeds, default=None, help=f"training seeds {_both('seeds', _seeds)}")
-    p.add_argument("--episodes", type=int, default=None,
-                   help=f"held-out evaluation episodes per condition {_both('episodes')}")
-    p.add_argument("--bases", default=",".join(CompareConfig.bases),
-                   help="trained configurations, comma-separated (default: %(default)s)")
-    p.add_argument("--eval-freq", type=int, default=None,
-                   help=f"agent steps between learning-curve points {_both('eval_freq')}")
-    p.add_argument("--randomize", action="store_true", help="train under domain randomization")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="hyperparameter override for every run; repeatable")
+    p.add_argument("--algos", type=_names_of(GRID_ALGOS, "--algos"), default=None,
+                   help=f"algorithms, comma-separated {_both('algos', _names)}")
+    p.add_argument("--bases", type=_names_of(GRID_BASES, "--bases"), default=None,
+                   help=f"bases trained on, comma-separated, none: pure RL {_both('bases', _names)}")
+    p.add_argument("--trainings", type=_names_of(TRAINING_CONDITIONS, "--trainings"), default=None,
+                   help=f"training conditions {_both('trainings', _names)}")
+    p.add_argument("--smooth-bases", type=_names_of(GRID_BASES, "--smooth-bases"), default=None,
+                   help=f"bases that also get the smooth variant; empty: none {_both('smooth_bases', _names)}")
+    p.add_argument("--seeds", type=parse_seeds, default=None, help=f"training seeds {_both('seeds', _names)}")
+    p.add_argument("--timesteps", type=_algo_numbers, default=None,
+                   help=f"agent steps per run, N or ALGO=N,... {_both('timesteps', _per_algo)}")
+    p.add_argument("--eval-freq", type=_algo_numbers, default=None,
+                   help=f"agent steps between learning-curve points, N or ALGO=N,... {_both('eval_freq', _per_algo)}")
+    p.add_argument("--episodes", type=positive_int, default=None,
+                   help=f"evaluation episodes of the randomized condition {_both('episodes')}")
+    p.add_argument("--n-envs", type=positive_int, default=None, help=f"batched training envs {_both('n_envs')}")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="[ALGO:]KEY=VALUE",
+                   help="hyperparameter override, for one algorithm (sac:learning_rate=1e-3) or every one; repeatable")
     p.add_argument("--executor", choices=("ray", "serial"), default=CompareConfig.executor,
                    help="ray jobs or one run after the other in process (default: %(default)s)")
     p.add_argument("--address", default=None, help="Ray cluster address (default: start a local cluster)")
-    p.add_argument("--num-cpus", type=int, default=None, help="CPUs of the local Ray cluster (default: all)")
+    p.add_argument("--num-cpus", type=positive_int, default=None, help="CPUs of the local Ray cluster (default: all)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from agents.compare import run_compare
 
-    preset = dict(QUICK if args.quick else DEFAULT)
-    overrides = dict(preset.pop("overrides", {}).get(args.algo, {}))
-    overrides.update(parse_overrides(args.overrides))
-    for key in ("timesteps", "seeds", "episodes", "eval_freq"):
+    preset = {k: (dict(v) if isinstance(v, dict) else v) for k, v in (QUICK if args.quick else DEFAULT).items()}
+    overrides = {algo: dict(values) for algo, values in preset.pop("overrides").items()}
+    for item in args.overrides:
+        head, sep, rest = item.partition(":")
+        algos = [head] if sep and head in GRID_ALGOS and "=" not in head else list(GRID_ALGOS)
+        setting = rest if algos == [head] else item
+        for algo in algos:
+            overrides.setdefault(algo, {}).update(parse_overrides([setting]))
+    for key in ("algos", "bases", "trainings", "smooth_bases", "seeds", "timesteps", "eval_freq", "episodes", "n_envs"):
         value = getattr(args, key)
         if value is not None:
             preset[key] = value
     config = CompareConfig(
-        out=args.out,
-        algo=args.algo,
-        bases=tuple(b.strip() for b in args.bases.split(",") if b.strip()),
-        randomize=args.randomize,
-        overrides=overrides,
-        executor=args.executor,
-        address=args.address,
-        num_cpus=args.num_cpus,
-        **preset,
+        out=args.out, overrides=overrides, executor=args.executor, address=args.address, num_cpus=args.num_cpus, **preset
     )
-    run_compare(config)
+    run_compare(config, overwrite=args.overwrite)
     return 0

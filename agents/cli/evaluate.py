@@ -5,11 +5,19 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from agents.envs import CONDITIONS, HELD_OUT_SEED
+from agents.envs import CONDITION_SPECS, CONDITIONS, HELD_OUT_SEED
 from agents.hyperparams import ALGORITHMS
 from agents.residual import BASE_NAMES
 from controllers import CONTROLLERS
 from controllers.experiments.options import CommandError, nonnegative_int, positive_int
+
+
+def _conditions(text: str) -> tuple[str, ...]:
+    values = tuple(v.strip() for v in text.split(",") if v.strip())
+    bad = [v for v in values if v not in CONDITIONS]
+    if bad or not values:
+        raise argparse.ArgumentTypeError(f"conditions must be among {', '.join(CONDITIONS)}, got {text!r}")
+    return values
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -17,9 +25,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "evaluate",
         help="evaluate a classical controller or a trained agent (metrics with 95 %% CI)",
-        description=f"Run --episodes episodes on held-out seeds (episode j: seed {HELD_OUT_SEED:,} + SEED + j) on the "
-        f"{CONDITIONS[0]} env and, with --randomize, also {CONDITIONS[1]} (domain randomization and sensor noise); "
-        "report the reproduction table's metrics and the return as mean ± 95 % CI over episodes (JSON and Markdown).",
+        description=f"Run --episodes episodes on held-out seeds (episode j: seed {HELD_OUT_SEED:,} + SEED + j) on each "
+        "condition of --conditions; report the reproduction table's metrics and the return as mean ± 95 % CI over "
+        "episodes (JSON and Markdown). Conditions: "
+        + "; ".join(f"{name}: {what}" for name, (_, what) in CONDITION_SPECS.items()) + ".",
     )
     p.add_argument("--policy", required=True, help=f"a controller ({controllers}) or the path of a model .zip from train")
     p.add_argument("--base", choices=BASE_NAMES, default=None,
@@ -29,7 +38,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    "residual wrapper's defaults (--base replaces its base)")
     p.add_argument("--episodes", type=positive_int, default=10, help="episodes per condition (default: %(default)s)")
     p.add_argument("--seed", type=nonnegative_int, default=0, help="held-out seed offset SEED (default: %(default)s)")
-    p.add_argument("--randomize", action="store_true", help="also evaluate under domain randomization")
+    p.add_argument("--conditions", type=_conditions, default=None,
+                   help=f"conditions, comma-separated (default: {CONDITIONS[0]}; known: {', '.join(CONDITIONS)})")
+    p.add_argument("--randomize", action="store_true", help="also evaluate under domain randomization (randomized)")
     p.add_argument("--only-randomized", action="store_true", help="evaluate under domain randomization only")
     p.add_argument("--out", type=Path, default=None, help="folder for evaluation.json and evaluation.md")
     p.add_argument("--overwrite", action="store_true", help="replace an evaluation.json/evaluation.md already in --out")
@@ -42,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
     from agents.evaluation import evaluate_to_files
 
     torch.set_num_threads(1)
-    nominal, randomized = CONDITIONS
+    nominal, randomized = "nominal", "randomized"
     if args.out is not None:
         if args.out.exists() and not args.out.is_dir():
             raise CommandError(f"--out {args.out} is a file, not a folder")
@@ -50,7 +61,11 @@ def run(args: argparse.Namespace) -> int:
         if existing and not args.overwrite:
             raise CommandError(f"--out {args.out} already holds {' and '.join(existing)}: choose another folder, "
                                "or --overwrite")  # fmt: skip
-    if args.only_randomized:
+    if args.conditions is not None:
+        conditions = list(args.conditions)
+        if args.randomize and randomized not in conditions:
+            conditions.append(randomized)
+    elif args.only_randomized:
         conditions = [randomized]
     else:
         conditions = [nominal, randomized] if args.randomize else [nominal]

@@ -7,8 +7,8 @@ from pathlib import Path
 
 from agents.hyperparams import ALGORITHMS, HYPERPARAMS_DIR
 from agents.residual import BASE_NAMES
-from agents.training import VEC_ENVS, TrainConfig
-from controllers.experiments.options import nonnegative_int, positive_float, positive_int
+from agents.training import MAX_ACTION_REPEAT, VEC_ENVS, TrainConfig
+from controllers.experiments.options import nonnegative_float, nonnegative_int, positive_float, positive_int
 
 from ._common import parse_overrides
 
@@ -46,7 +46,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--scale", type=positive_float, default=None,
                    help="residual authority in volts (default: the file's scale with a base, v_max with --base none)")
     p.add_argument("--action-repeat", type=positive_int, default=None,
-                   help="env steps per agent step (default: the file's action_repeat)")
+                   help=f"env steps per agent step, 1 (agent at 1 kHz) to {MAX_ACTION_REPEAT} "
+                   "(default: the file's action_repeat)")
+    p.add_argument("--voltage-rate", type=nonnegative_float, default=TrainConfig.voltage_rate, metavar="W",
+                   help="opt-in smoothness term of the reward, -W * mean |u(k) - u(k-1)| / v_max per env step "
+                   "(reward_weights={'voltage_rate': W}; default: %(default)s, off)")
     p.add_argument("--hyperparams", type=Path, default=None,
                    help=f"RL Zoo YAML file (default: {hyper}/<algo>.yml)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
@@ -83,6 +87,7 @@ def run(args: argparse.Namespace) -> int:
         randomize=args.randomize,
         scale=args.scale,
         action_repeat=args.action_repeat,
+        voltage_rate=args.voltage_rate,
         hyperparams=args.hyperparams,
         overrides=parse_overrides(args.overrides),
         eval_freq=args.eval_freq,

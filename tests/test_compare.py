@@ -1,0 +1,166 @@
+"""The residual-RL study's grid, statistics and verdicts, on synthetic results (no training)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from agents import compare
+from agents.compare import DEFAULT, QUICK, CompareConfig, policy_label, policy_name, summarize_results, verdicts
+from agents.envs import CONDITIONS, HELD_OUT_CONDITIONS, condition_kwargs
+from agents.hyperparams import ALGORITHMS
+
+
+def _episode(rms: float, du: float = 0.05, freq: float = 2.0, sat: float = 0.0, ret: float = -500.0) -> dict:
+    return {
+        "return": ret, "rms_error_target": rms, "rms_error_reference": rms / 2, "saturation_percent": [sat] * 6,
+        "dominant_frequency": [freq] * 6, "mean_voltage_step": du,
+    }  # fmt: skip
+
+
+def _result(policy: str, seed: int, rms: dict[str, list[float]], **kw) -> dict:
+    kind = "base" if policy.startswith("base:") else "residual"
+    episodes = {}
+    for c in CONDITIONS:
+        rows = []
+        for value in rms[c]:
+            e = _episode(value, **kw)
+            e.update(compare.scalar_metrics(e))
+            rows.append(e)
+        episodes[c] = rows
+    return {"policy": policy, "job": {"seed": seed, "kind": kind}, "episodes": episodes, "name": f"{policy}_{seed}"}
+
+
+def _same(values: list[float]) -> dict[str, list[float]]:
+    return {c: list(values) for c in CONDITIONS}
+
+
+def test_the_default_grid_is_the_issue_s():
+    config = CompareConfig(out="x")
+    jobs = config.jobs()
+    trained = [j for j in jobs if j.kind == "residual" and j.variant == "default"]
+    assert len(trained) == len(ALGORITHMS) * 4 * 2 * 3  # algorithms x bases x trainings x seeds
+    assert {j.algo for j in trained} == {"sac", "td3", "ppo"}
+    assert {j.base for j in trained} == {"none", "voltage", "fs", "fs_ff"}
+    assert {j.training for j in trained} == {"nominal", "randomized"} and {j.seed for j in trained} == {0, 1, 2}
+    smooth = [j for j in jobs if j.variant == "smooth"]
+    assert {(j.base, j.training) for j in smooth} == {("voltage", "nominal")} and len(smooth) == 3 * 3
+    assert all(j.overrides["gamma"] == pytest.approx(0.98**0.2, abs=1e-6) for j in smooth)
+    assert [j.policy for j in jobs if j.kind == "base"] == ["base:voltage", "base:fs", "base:fs_ff"]
+    assert config.timesteps == DEFAULT["timesteps"] and config.n_envs == 8
+    assert set(QUICK["overrides"]) <= set(ALGORITHMS)
+
+
+def test_config_errors_name_the_setting(tmp_path):
+    for kwargs, match in (
+        ({"algos": ("dqn",)}, "algos"), ({"bases": ("pid",)}, "bases"), ({"trainings": ("windy",)}, "trainings"),
+        ({"seeds": (0, 0)}, "distinct"), ({"executor": "dask"}, "executor"), ({"timesteps": {"sac": 10}}, "timesteps"),
+        ({"episodes": 0}, "episodes"), ({"overrides": {"dqn": {}}}, "overrides"),
+    ):  # fmt: skip
+        with pytest.raises(ValueError, match=match):
+            CompareConfig(out=tmp_path, **kwargs)
+    assert CompareConfig(out=tmp_path, timesteps=500, eval_freq=100).timesteps == {a: 500 for a in ALGORITHMS}
+
+
+def test_policy_names_carry_kind_base_algorithm_training():
+    assert policy_name("base", "fs_ff") == "base:fs_ff"
+    assert policy_name("residual", "fs_ff", "td3", "nominal") == "residual:fs_ff:td3:nominal"
+    assert policy_name("residual", "none", "ppo", "randomized") == "pure:none:ppo:randomized"
+    assert policy_name("residual", "voltage", "sac", "nominal", "smooth") == "residual:voltage:sac:nominal:smooth"
+    assert policy_label("residual:fs_ff:td3:randomized") == "TD3 on FS with feedforward (randomized)"
+    assert policy_label("base:fs") == "FS alone"
+
+
+def test_held_out_conditions_are_the_issue_s_plants():
+    assert HELD_OUT_CONDITIONS == ("stiff_wall", "soft_wall", "beyond_ranges")
+    assert condition_kwargs("stiff_wall") == {"wall_stiffness": 2.0e4, "wall_position": 0.53}
+    assert condition_kwargs("soft_wall") == {"wall_stiffness": 2.0e3, "wall_position": 0.56}
+    import gymnasium as gym
+
+    env = gym.make("PumaImpedance-v0", **condition_kwargs("beyond_ranges"))
+    env.reset(seed=3)
+    nominal = env.unwrapped.config.nominal_plant
+    plant = env.unwrapped.plant_parameters
+    np.testing.assert_allclose(plant.motor.R / nominal.motor.R, 1.4)
+    np.testing.assert_allclose(plant.motor.Km / nominal.motor.Km, 1.4)
+    np.testing.assert_allclose(plant.motor.Kb / nominal.motor.Kb, 1.4)
+    np.testing.assert_allclose(plant.motor.L, nominal.motor.L)
+    np.testing.assert_allclose(plant.link_mass_scale, 1.3)
+    assert plant.wall == nominal.wall
+
+
+def test_paired_differences_and_intervals_against_a_hand_computation():
+    base = _result("base:fs_ff", 0, {**_same([1.0e-3]), "randomized": [1.0e-3, 2.0e-3, 3.0e-3]})
+    # per seed s, per episode: rms = base + delta_s (+ 1e-4 * j on randomized)
+    deltas = [-2e-4, -1e-4, -3e-4]
+    runs = []
+    for s, d in enumerate(deltas):
+        rms = {**_same([1.0e-3 + d]), "randomized": [1.0e-3 + d, 2.0e-3 + d + 1e-4, 3.0e-3 + d + 2e-4]}
+        runs.append(_result("residual:fs_ff:sac:nominal", s, rms))
+    twins = [_result("residual:fs_ff:sac:randomized", s, _same([1.0e-3 + d + 5e-5])) for s, d in enumerate(deltas)]
+    summary = summarize_results([base, *runs, *twins])
+    entry = summary["residual:fs_ff:sac:nominal"]["randomized"]
+    per_seed = [np.mean([1e-4 * j + d for j in range(3)]) for d in deltas]  # paired mean per seed
+    diff = entry["difference_to_fs_ff"]["rms_error_target"]
+    half = stats.t.ppf(0.975, 2) * np.std(per_seed, ddof=1) / math.sqrt(3)
+    assert diff.mean == pytest.approx(np.mean(per_seed), abs=1e-15) and diff.half_width == pytest.approx(half, rel=1e-12)
+    assert entry["difference_to_base"]["rms_error_target"].mean == pytest.approx(np.mean(per_seed), abs=1e-15)
+    assert entry["unit"] == "training seeds" and entry["summary"]["rms_error_target"].n == 3
+    # randomized minus nominal training, seed by seed, on the held-out plants: every seed +5e-5 (randomized row: 1 episode)
+    twin = summary["residual:fs_ff:sac:randomized"]["stiff_wall"]["difference_to_nominal_training"]["rms_error_target"]
+    assert twin.mean == pytest.approx(5e-5, abs=1e-15) and twin.half_width == pytest.approx(0.0, abs=1e-15)
+    assert summary["base:fs_ff"]["randomized"]["unit"] == "episodes"
+    assert summary["base:fs_ff"]["randomized"]["summary"]["rms_error_target"].mean == pytest.approx(2e-3)
+
+
+def test_verdicts_follow_the_intervals():
+    base = _result("base:fs_ff", 0, _same([1.5e-3]), du=0.06)
+    better = [_result("residual:fs_ff:td3:nominal", s, _same([1.0e-3 + 1e-5 * s]), du=0.1) for s in range(3)]
+    rough = [_result("residual:fs_ff:sac:nominal", s, _same([1.0e-3 + 1e-5 * s]), du=0.5) for s in range(3)]
+    mixed = [_result("residual:fs_ff:ppo:nominal", s, {**_same([1.0e-3]), "stiff_wall": [2e-3 + 1e-4 * s]}) for s in range(3)]
+    chatter = [_result("residual:voltage:sac:nominal:smooth", s, _same([4e-3]), freq=3.0, sat=0.0) for s in range(3)]
+    still = [_result("residual:voltage:td3:nominal:smooth", s, _same([4e-3]), freq=45.0, sat=0.0) for s in range(3)]
+    summary = summarize_results([base, *better, *rough, *mixed, *chatter, *still])
+    answers = verdicts(summary, {})
+    rl = answers["rl_beats_strongest_classical"]
+    assert rl["evidence"]["goal_met_by"] == ["residual:fs_ff:td3:nominal"]  # rough: > 2x the base's |du|
+    assert "residual:fs_ff:ppo:nominal" in rl["evidence"]["beat_fs_ff_per_condition"]["nominal"]
+    assert "residual:fs_ff:ppo:nominal" not in rl["evidence"]["beat_fs_ff_per_condition"]["stiff_wall"]
+    assert rl["answer"].startswith("yes")
+    smooth = answers["smoothness_removes_chattering"]["evidence"]
+    assert smooth["residual:voltage:sac:nominal:smooth"]["removes_chattering"] is True
+    assert smooth["residual:voltage:td3:nominal:smooth"]["removes_chattering"] is False
+
+
+def test_plateau_of_a_learning_curve():
+    steps = np.arange(0, 11) * 1000
+    assert compare._plateau(steps, -100 * np.exp(-steps / 1000.0)) == (3000, "flattened")  # within 10 % of the gain
+    assert compare._plateau(steps, steps / 1000.0) == (None, "still improving")
+    assert compare._plateau(steps, -steps / 1000.0) == (None, "no gain")
+    assert compare._plateau(steps[:2], steps[:2] * 1.0) == (None, "too short")
+
+
+def test_an_interrupted_study_reuses_its_finished_jobs(tmp_path, monkeypatch):
+    config = CompareConfig(out=tmp_path / "study", executor="serial", **{k: v for k, v in QUICK.items() if k != "overrides"})
+    jobs = config.jobs()[:3]
+    ran: list[str] = []
+
+    def run_job(job):
+        ran.append(job.name)
+        if len(ran) == 3 and job.name == jobs[2].name and ran.count(job.name) == 1:
+            raise KeyboardInterrupt  # the run is cut during its third job
+        return {"name": job.name, "value": len(ran)}
+
+    monkeypatch.setattr(compare, "run_job", run_job)
+    with pytest.raises(KeyboardInterrupt):
+        compare._dispatch(config, jobs, log=lambda _: None)
+    assert ran == [j.name for j in jobs]
+    results = compare._dispatch(config, jobs, log=lambda _: None)  # the rerun runs only the cut job
+    assert ran == [j.name for j in jobs] + [jobs[2].name]
+    assert [r["value"] for r in results] == [1, 2, 4]
+    changed = [compare.Job(**{**compare.asdict(jobs[0]), "timesteps": jobs[0].timesteps + 1}), *jobs[1:]]
+    compare._dispatch(config, changed, log=lambda _: None)  # a different job is not answered by a stored result
+    assert ran[-1] == jobs[0].name and len(ran) == 5
