@@ -88,7 +88,7 @@ def test_robustness_runs_paired_randomized_episodes(tmp_path):
 
 def test_robustness_does_not_depend_on_how_the_chunks_are_spread(tmp_path):
     """The same study in process and through Ray (two workers): byte-identical statistics and episodes."""
-    from controllers.experiments.robustness import STUDY, run_robustness
+    from controllers.experiments.robustness import run_robustness
 
     common = dict(episodes=4, noise="off", controllers=("fs",), chunk_size=2, randomization={"wall_stiffness": (0.5, 2)})
     run_robustness(tmp_path / "serial", **common)
