@@ -839,7 +839,8 @@ def _plot_curves(config: CompareConfig, results: Sequence[dict[str, Any]], path:
                 ax.fill_between(x, mean - half, np.minimum(mean + half, 0.0), color=colors[parts[1]], alpha=0.15)
             for base, level in levels.items():
                 ax.axhline(level[training], color=colors[base], ls="--", lw=0.8, label=f"{BASE_LABELS[base]} alone")
-            ax.set_yscale("symlog", linthresh=1000.0)
+            ax.set_yscale("symlog", linthresh=100.0)
+            ax.set_ylim(top=0.0)  # (the reward is a cost: returns are never positive)
             ax.set_title(f"{algo.upper()}, trained {training}", fontsize=10)
             ax.set_xlabel("training wall clock (s, evaluations excluded)" if wall_clock else "agent steps")
             ax.set_ylabel(f"evaluation return ({training})")
@@ -882,9 +883,24 @@ def run_compare(config: CompareConfig, log: Callable[[str], None] = print, overw
     for name in existing:  # (overwrite: no file of the previous study is left beside the new ones)
         target = out / name
         shutil.rmtree(target) if target.is_dir() else target.unlink()
+    report = write_study(config, results, duration, log)
+    shutil.rmtree(out / PARTIAL, ignore_errors=True)  # (the study is written: the per-job store has served)
+    return report
+
+
+def write_study(config: CompareConfig, results: Sequence[dict[str, Any]], duration: float,
+                log: Callable[[str], None] = print) -> dict[str, Any]:  # fmt: skip
+    """Write the study's outputs under ``config.out`` from its jobs' results; returns the report.
+
+    :param config: the grid.
+    :param results: every job's result (as :func:`run_job` returns it), in the order of ``config.jobs()``.
+    :param duration: the run's wall clock (s), recorded in ``timings/`` only.
+    :param log: progress messages.
+    """
+    out = config.out
     for r in results:
         folder = out / "runs" / r["name"]
-        for rel, data in r.pop("files").items():
+        for rel, data in r.pop("files", {}).items():
             target = folder / rel
             target.parent.mkdir(parents=True, exist_ok=True)
             target.write_bytes(data)
@@ -916,7 +932,6 @@ def run_compare(config: CompareConfig, log: Callable[[str], None] = print, overw
         "verdicts": answers,
     }
     (out / "results.json").write_text(json.dumps(jsonable(report), indent=2) + "\n")
-    shutil.rmtree(out / PARTIAL, ignore_errors=True)  # (the study is written: the per-job store has served)
     log(table_md)
     log(f"wrote {out / 'table.md'}, {out / 'details.md'}, {out / 'results.json'}, {out / 'learning_curves.png'}, "
         f"{out / 'timings'}/ (wall clock: {duration / 60:.1f} min)")  # fmt: skip

@@ -132,7 +132,7 @@ def evaluate_episodes(
         env.close()
     rows = []
     for episode_seed, record in zip(seeds, records):
-        metrics = episode_metrics(record)
+        metrics = episode_metrics(record, timing=False)  # (a batch has no per-episode wall clock)
         metrics.update(scalar_metrics(metrics))
         metrics["seed"] = episode_seed
         rows.append(metrics)
@@ -148,8 +148,8 @@ def summarize(rows: Iterable[dict[str, Any]], keys: Sequence[str] | None = None)
     rows = list(rows)
     if not rows:
         return {}
-    if keys is None:
-        keys = [k for k, v in scalar_metrics(rows[0]).items() if all(k in scalar_metrics(r) for r in rows)]
+    if keys is None:  # (the episode's seed identifies it: not a metric)
+        keys = [k for k in scalar_metrics(rows[0]) if k != "seed" and all(k in scalar_metrics(r) for r in rows)]
     scalars = [scalar_metrics(r) for r in rows]
     return {k: mean_ci(s[k] for s in scalars) for k in keys}
 

@@ -170,6 +170,9 @@ def test_compare_through_ray_equals_serial_and_regenerates_identically(tmp_path)
         assert (out / name).read_bytes() == (tmp_path / "serial" / name).read_bytes(), name
     record = json.loads((out / "runs" / "sac_fs_ff_nominal_s0" / "run.json").read_text())
     assert record["wall_clock"] is None and record["status"] == "complete"
+    for path in (out / "results.json", *(out / "runs").glob("*/metrics.json")):
+        assert b"wall_clock" not in path.read_bytes(), path
+    assert "seed" not in entry["summary"]  # (an episode's identifier, not a metric)
     # a model written by compare evaluates through the evaluate command's loader
     label, _ = policy_factory(str(out / "runs" / "sac_fs_ff_nominal_s0" / "model.zip"))
     assert label.startswith("sac on fs_ff")

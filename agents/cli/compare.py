@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from agents.compare import DEFAULT, GRID_ALGOS, GRID_BASES, QUICK, VARIANTS, CompareConfig
+from agents.compare import DEFAULT, GRID_ALGOS, GRID_BASES, PARTIAL, QUICK, VARIANTS, CompareConfig
 from agents.envs import CONDITIONS, HELD_OUT_CONDITIONS, TRAINING_CONDITIONS
 from controllers.experiments.options import positive_int
 
@@ -74,7 +74,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         f"({', '.join(CONDITIONS)}; held out from training: {', '.join(HELD_OUT_CONDITIONS)}), beside the classical "
         "controllers alone. Writes OUT/table.md (verdicts, tables), OUT/details.md, OUT/results.json, "
         "OUT/learning_curves.png, OUT/timings/ (the wall-clock record) and OUT/runs/; refuses an OUT that holds a "
-        f"study unless --overwrite. Default: {_budget(DEFAULT)}; hyperparameter overrides {overrides}. "
+        f"study unless --overwrite. Each finished job is kept in OUT/{PARTIAL}/ until the study is written: rerunning "
+        "an interrupted study (same options) runs only the jobs that had not finished. "
+        f"Default: {_budget(DEFAULT)}; hyperparameter overrides {overrides}. "
         f"--quick: {_budget(QUICK)}; overrides {quick_overrides}. The smooth variant trains nominal with the agent at "
         f"action_repeat {smooth.action_repeat} and the reward's voltage_rate term at weight {smooth.voltage_rate:g}. "
         "Explicit options override the preset.",
