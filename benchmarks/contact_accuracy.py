@@ -30,7 +30,8 @@ import numpy as np
 from controllers import make_controller
 
 STEPS = 2000
-CASES: tuple[tuple[float, float], ...] = ((5e3, 0.0), (1e6, 0.0), (1e8, 0.0), (5e3, 300.0), (1e6, 300.0), (1e8, 300.0))
+#: (k_e, c_e): no damping, light damping, and the most damping the env accepts (MAX_WALL_DAMPING) at each stiffness
+CASES: tuple[tuple[float, float], ...] = tuple((k, c) for c in (0.0, 300.0, 3000.0) for k in (5e3, 1e6, 1e8))
 REFERENCE_SUBSTEPS = 256
 #: coarser fixed sub-steps against the reference: how far two fine runs of the closed loop already differ
 FLOOR_SUBSTEPS = (64, 128)

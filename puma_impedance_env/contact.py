@@ -74,8 +74,10 @@ def wall_force_batch(
 WALL_LIMITS: dict[str, tuple[str, float, float, str]] = {
     "position": ("wall_position", -2.0, 2.0, "m"),
     "stiffness": ("wall_stiffness", 0.0, 1e8, "N/m"),
-    "damping": ("wall_damping", 0.0, 1e6, "N s/m"),
+    "damping": ("wall_damping", 0.0, 3e3, "N s/m"),
 }
+# (the damping's upper bound is the accuracy limit of the contact-aware sub-steps: docs/accuracy/contact.md
+# measures the default env at it against a fine reference)
 
 
 @dataclass(frozen=True)
@@ -87,7 +89,8 @@ class WallParameters:
     stiffness: float = 5000.0
     """Contact stiffness ``k_e`` (N/m), in [0, 1e8]. Paper, section 4."""
     damping: float = 0.0
-    """Contact damping ``c_e`` (N s/m), in [0, 1e6], active only in contact. Not in the paper (0)."""
+    """Contact damping ``c_e`` (N s/m), in [0, 3e3], active only in contact. Not in the paper (0). The bound is the
+    integrator's accuracy limit (about critical damping at 1e6 N/m; ``docs/accuracy/contact.md``)."""
 
     def __post_init__(self) -> None:
         for f in fields(self):

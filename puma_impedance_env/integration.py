@@ -95,7 +95,7 @@ _NWORK = 6 * len(WORK_SLOTS)
 CONTACT_PHASE = 0.05
 #: the damping's share per sub-step that the rule keeps, ``h c_e S <= CONTACT_DAMPING`` (the force jumps by
 #: ``c_e x'`` at touch-down, where the trapezoid errs by the order of ``h c_e / m`` of the speed)
-CONTACT_DAMPING = 0.002
+CONTACT_DAMPING = 0.0015
 #: the tip counts as near the wall within this distance of it (m), besides what it can travel in two periods
 CONTACT_MARGIN = 1e-4
 #: the most sub-steps the contact-aware rule asks for in one period

@@ -116,7 +116,7 @@ def _keywords(absurd: bool) -> st.SearchStrategy:
         "motor": _group(MotorParameters, absurd),
         "wall_position": st.floats(-2.0, 2.0),
         "wall_stiffness": st.floats(0.0, 1e8),
-        "wall_damping": st.floats(0.0, 1e6),
+        "wall_damping": st.floats(0.0, 3e3),
         "trajectory": _group(CircleTrajectory, absurd),
         "target_impedance": _group(TargetImpedance, absurd),
         "control_period": st.floats(1e-5, 0.1),
