@@ -242,7 +242,7 @@ class ResidualRule:
             np.copyto(self.saturated, saturated, where=active[:, None])
         return command
 
-    def record(self, reward: np.ndarray, info_terms: dict[str, np.ndarray], position_error: np.ndarray, active: np.ndarray | None = None) -> None:
+    def record(self, info_terms: dict[str, np.ndarray], position_error: np.ndarray, active: np.ndarray | None = None) -> None:
         """Add one env step's reward terms (N,) each to the agent-step and episode sums (only the ``active`` rows)."""
         if active is None:
             for key in REWARD_TERMS:
@@ -365,9 +365,7 @@ class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             obs, reward, terminated, truncated, info = self.env.step(command[0])
             self._obs = obs[None]
             total += float(reward)
-            rule.record(
-                np.array([reward]), {k: np.array([info[k]]) for k in REWARD_TERMS}, np.array([info["position_error"]])
-            )
+            rule.record({k: np.array([info[k]]) for k in REWARD_TERMS}, np.array([info["position_error"]]))
         rule.end_agent_step()
         info = dict(info)
         for key, column in rule.step_info().items():

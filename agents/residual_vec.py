@@ -164,7 +164,7 @@ class ResidualVecEnv(BatchedVecEnvBase):
             # held envs report reward 0 and add nothing to the sums (record masks them)
             total += reward
             terms = venv.reward_terms
-            rule.record(reward, terms, terms["position_error"], active)
+            rule.record(terms, terms["position_error"], active)
             end = term | trunc
             if end.any():
                 terminated |= term
