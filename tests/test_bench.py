@@ -62,3 +62,23 @@ def test_bench_quick_writes_the_json_and_the_plot(tmp_path, capsys):
         if line.startswith(("batched_over_floor ", "batched_over_sync ", "robustness_over_single ")):
             assert " n/a " in line and " NO " not in line, line
     assert "target at N = 256, measured at 4" in printed
+
+
+def test_the_numba_kinematics_of_the_compiled_benchmark_equal_the_librarys():
+    """``benchmarks/compiled_kinematics.py`` times its own kernels: they must compute the same laws (rounding apart).
+
+    Its loops use plain 3 x 4 placements, not the library's swapped columns and complex
+    rotation, so this is also an independent check of the batched kinematics and pose rate.
+    """
+    import importlib.util
+    from pathlib import Path
+
+    import pytest
+
+    pytest.importorskip("numba")
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "compiled_kinematics.py"
+    spec = importlib.util.spec_from_file_location("compiled_kinematics", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    for n in (1, 7):
+        assert module._Laws(n).difference() < 1e-12
