@@ -21,6 +21,7 @@ from typing import Any
 __all__ = [
     "ResidualRule",
     "ResidualWrapper",
+    "ResidualState",
     "ResidualVecEnv",
     "ResidualPolicy",
     "ResidualAction",
@@ -31,6 +32,7 @@ __all__ = [
 _LAZY = {
     "ResidualRule": "agents.residual",
     "ResidualWrapper": "agents.residual",
+    "ResidualState": "agents.residual",
     "ResidualVecEnv": "agents.residual_vec",
     "ResidualPolicy": "agents.residual",
     "ResidualAction": "agents.residual",

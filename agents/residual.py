@@ -23,6 +23,7 @@ at the last env step (zeros right after a reset).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
@@ -30,9 +31,11 @@ import numpy as np
 from gymnasium import spaces
 
 from controllers.registry import CONTROLLERS, make_controller
+import puma_impedance_env as pe
 from puma_impedance_env import EnvConfig, config_of
 from puma_impedance_env.core import REWARD_TERMS
 from puma_impedance_env.evaluation import Policy
+from puma_impedance_env.validation import real_array
 
 from .observation import AgentObservation
 
@@ -44,6 +47,7 @@ __all__ = [
     "make_base",
     "ResidualAction",
     "ResidualRule",
+    "ResidualState",
     "ResidualWrapper",
     "ResidualPolicy",
 ]
@@ -84,18 +88,13 @@ class ResidualAction:
     """The action mapping ``clip(base + scale * clip(a, -1, 1), -v_max, v_max)`` (float32 volts).
 
     :param v_max: amplifier rail (V).
-    :param scale: residual authority (V), scalar or one per motor (6,), finite and > 0.
+    :param scale: residual authority (V), scalar or one per motor (6,), in (0, 2 v_max].
     """
 
     def __init__(self, v_max: float, scale: Any) -> None:
-        s = np.asarray(scale, dtype=np.float64)
-        if s.ndim > 1 or (s.ndim == 1 and s.shape != (6,)):
-            raise ValueError(f"scale must be a scalar or 6 values (V), got shape {s.shape}")
-        if not np.all(np.isfinite(s)) or np.any(s <= 0):
-            raise ValueError(f"scale must be finite and > 0 (V), got {scale!r}")
         self.v_max = float(v_max)
-        self.scale = np.broadcast_to(s, (6,)).copy()
-        self.scale.setflags(write=False)
+        # (more than 2 v_max moves a command from one rail past the other: the same as 2 v_max)
+        self.scale = real_array(scale, "scale", 6, positive=True, maximum=2.0 * self.v_max, unit="V", what="residual authority per motor")
 
     @staticmethod
     def check(action: Any, num_envs: int | None = None) -> np.ndarray:
@@ -289,6 +288,51 @@ class ResidualRule:
         state["base"] = get_base() if callable(get_base) else None
         return state
 
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Continue from :meth:`get_state` (of this rule or of one made with the same arguments and N).
+
+        A base object without ``get_state``/``set_state`` is taken as stateless (an SB3 model, say).
+
+        :raises ValueError: for a state of another size or layout.
+        """
+        mine = self.get_state()
+        if not isinstance(state, dict) or set(state) != set(mine):
+            raise ValueError("ResidualRule.set_state: not a state from ResidualRule.get_state()")
+        for key, value in mine.items():
+            if key != "base" and np.shape(state[key]) != np.shape(value):
+                raise ValueError(
+                    f"ResidualRule.set_state: {key} has shape {np.shape(state[key])}, this rule's {np.shape(value)} "
+                    f"(a state of a rule over another number of envs)"
+                )
+        targets = {"action": self.action, "applied": self.applied, "saturated": self.saturated, "starts": self.starts,
+                   "position_error_sum": self.position_error_sum, "episode_steps": self.episode_steps,
+                   "steps": self.steps, **{f"sum:{k}": v for k, v in self.sums.items()},
+                   **{f"episode:{k}": v for k, v in self.episode.items()}}  # fmt: skip
+        for key, target in targets.items():
+            target[...] = state[key]
+        set_base = getattr(self.base, "set_state", None)
+        if state["base"] is not None:
+            if not callable(set_base):
+                raise ValueError("ResidualRule.set_state: the state holds a base state, this rule's base takes none")
+            set_base(state["base"])
+
+
+@dataclass(frozen=True, eq=False)
+class ResidualState:
+    """A snapshot of the residual layer over one env or N: the env's, the rule's (with its base's) and the last observation.
+
+    Taken by :meth:`ResidualWrapper.get_state` (or ``puma_impedance_env.get_state(env)`` of an
+    env wrapped in one) and :meth:`agents.residual_vec.ResidualVecEnv.get_state`; plain and picklable.
+
+    :param env: the env's snapshot (an ``EnvState`` or a ``VectorEnvState``).
+    :param rule: :meth:`ResidualRule.get_state`.
+    :param observation: the env's last observation(s), float32 ((67,) or (N, 67)).
+    """
+
+    env: Any
+    rule: dict[str, Any]
+    observation: np.ndarray
+
 
 class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Residual RL interface: the agent corrects a base controller's voltages (one env; :class:`ResidualRule`).
@@ -350,6 +394,26 @@ class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._needs_reset = False
         info = dict(info, env_observation=obs, base_voltage=np.zeros(6))
         return rule.observation(self._obs)[0], info
+
+    def get_state(self) -> ResidualState:
+        """A snapshot of the env, the rule and its base: :meth:`set_state` continues from it bit for bit.
+
+        :raises RuntimeError: before the first reset.
+        """
+        if self._needs_reset:
+            raise RuntimeError("ResidualWrapper.get_state() before reset(): there is no episode to take a snapshot of")
+        return ResidualState(pe.get_state(self.env), self.rule.get_state(), self._obs[0].copy())
+
+    def set_state(self, state: ResidualState) -> None:
+        """Continue from :meth:`get_state` of this wrapper or of one made with the same arguments (on the same env's)."""
+        if not isinstance(state, ResidualState) or np.ndim(state.observation) != 1:
+            raise ValueError(
+                f"ResidualWrapper.set_state takes a ResidualState of one env (from get_state()), got {type(state).__name__}"
+            )
+        pe.set_state(self.env, state.env)
+        self.rule.set_state(state.rule)
+        self._obs = np.array(state.observation, copy=True)[None]
+        self._needs_reset = False
 
     def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
         if self._needs_reset:

@@ -42,7 +42,7 @@ from puma_impedance_env.evaluation import Policy
 from puma_impedance_env.sb3_vec_env import BatchedVecEnvBase
 from puma_impedance_env.vector_env import PumaImpedanceVectorEnv, info_row_dicts
 
-from .residual import DEFAULT_ACTION_REPEAT, REWARD_TERMS, ResidualRule, ResidualWrapper
+from .residual import DEFAULT_ACTION_REPEAT, REWARD_TERMS, ResidualRule, ResidualState, ResidualWrapper
 
 __all__ = ["ResidualVecEnv", "WRAPPER_INFO_KEYS"]
 
@@ -201,6 +201,31 @@ class ResidualVecEnv(BatchedVecEnvBase):
             agent_obs[ended] = rule.observation(obs)[ended]
         self._obs = obs
         return agent_obs, total.astype(np.float32), ended, infos
+
+    # --- explicit state -------------------------------------------------------------------
+    def get_state(self) -> ResidualState:
+        """A snapshot of the N envs, the rule and its base: :meth:`set_state` continues from it bit for bit.
+
+        (SB3's per-env bookkeeping, ``reset_infos`` and pending seeds, is not part of it.)
+
+        :raises RuntimeError: before the first reset.
+        """
+        if self._needs_reset:
+            raise RuntimeError("ResidualVecEnv.get_state() before reset(): there is no episode to take a snapshot of")
+        return ResidualState(self.venv.get_state(), self.rule.get_state(), self._obs.copy())
+
+    def set_state(self, state: ResidualState) -> None:
+        """Continue from :meth:`get_state` of this env or of one made with the same arguments."""
+        if not isinstance(state, ResidualState) or np.shape(state.observation) != self._obs.shape:
+            raise ValueError(
+                f"ResidualVecEnv.set_state takes a ResidualState of {self.num_envs} envs (from get_state()), "
+                f"got {type(state).__name__}"
+            )
+        self.venv.set_state(state.env)
+        self.rule.set_state(state.rule)
+        self._obs = np.array(state.observation, copy=True)
+        self._actions = None
+        self._needs_reset = False
 
     def get_attr(self, attr_name: str, indices: int | Iterable[int] | None = None) -> list[Any]:
         """The wrapper's attributes (shared), else the env's (see :class:`ResidualVecEnv`)."""

@@ -320,6 +320,15 @@ class ExponentialTrapezoid:
         self.h = self.dt / n
         self._current = n
 
+    def clear(self) -> None:
+        """Forget the last period: zero the work vector and the impulse (at a reset or a restored state).
+
+        The products ``T w`` read every slot, the ones with zero coefficients too, so a
+        non-finite value left in a slot by a diverged period would otherwise reach the next one.
+        """
+        self.work[:] = 0.0
+        self.impulse = 0.0
+
     def step(self, u: np.ndarray) -> None:
         """Advance the plant by one control period with the held (saturated) voltage ``u`` (V)."""
         self.work[_U] = u
@@ -336,13 +345,14 @@ class ExponentialTrapezoid:
             return
         p = self.plant
         y = p.state
-        for _ in range(n):
-            y_before = y.copy()
-            f0 = p.force
-            xdot0 = float(p.tip_jacobian()[0] @ p.dq)
-            impulse += self._substep()
-            xdot1 = float(p.tip_jacobian()[0] @ p.dq)
-            meter.accumulate(y_before, y, u, self.h, xdot0, xdot1, f0, p.force)
+        with np.errstate(all="ignore"):  # (a diverging period overflows the account; the env ends the episode)
+            for _ in range(n):
+                y_before = y.copy()
+                f0 = p.force
+                xdot0 = float(p.tip_jacobian()[0] @ p.dq)
+                impulse += self._substep()
+                xdot1 = float(p.tip_jacobian()[0] @ p.dq)
+                meter.accumulate(y_before, y, u, self.h, xdot0, xdot1, f0, p.force)
         self.impulse = impulse
 
     def _substep(self) -> float:

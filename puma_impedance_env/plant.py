@@ -247,11 +247,16 @@ class ElectromechanicalPlant:
 
     # --- state ----------------------------------------------------------------------
     def reset(self, q: np.ndarray, dq: np.ndarray | None = None, current: np.ndarray | None = None) -> None:
-        """Set the state and update the kinematics and contact force."""
+        """Set the state and update the kinematics and contact force (the integrator forgets its last period)."""
         self.state[:6] = q
         self.state[6:12] = 0.0 if dq is None else dq
         self.state[12:] = 0.0 if current is None else current
+        self.integrator.clear()
         self.update_contact(self.q, self.dq)
+
+    def set_state(self, state: np.ndarray) -> None:
+        """Continue from ``state`` = ``[q, q', Ia]`` (18,): :meth:`reset` from a full state."""
+        self.reset(state[:6], state[6:12], state[12:])
 
     def step(self, u: np.ndarray) -> None:
         """Advance one control period with the held, already saturated voltage ``u`` (V)."""

@@ -111,6 +111,9 @@ class EnvState:
     :param signals: the last observation's values in float64 (67,), noise included.
     :param voltage: the voltages applied at the last step (6,) (V; zeros after a reset).
     :param energy: the energy account (``track_energy``), else ``None``.
+    :param ended: the episode ended at the step that led here (terminated; for a vector
+        sub-env also truncated): a vector sub-env set from it is reset at its next step
+        (``NEXT_STEP``) or refuses to step until reset (``DISABLED``), as the original would.
     """
 
     config_fingerprint: str
@@ -125,6 +128,7 @@ class EnvState:
     signals: np.ndarray
     voltage: np.ndarray
     energy: dict[str, float] | None = None
+    ended: bool = False
 
     @property
     def observation(self) -> np.ndarray:
@@ -168,6 +172,8 @@ class Simulator:
         self.rng_seed: int | None = None
         self.steps = 0
         self.needs_reset = True
+        self.ended = False
+        """The episode ended (terminated) at the last step."""
         self.signals = np.zeros(OBS_SIZE)
         """The signals in the observation layout (float64), noise included."""
         s = self.signals
@@ -233,6 +239,7 @@ class Simulator:
             self.noise.begin(0, rng)
         self._update_signals()
         self.needs_reset = False
+        self.ended = False
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
         """Advance one control period with the commanded voltages ``action`` (6,) float64 (V, checked finite).
@@ -247,6 +254,8 @@ class Simulator:
         force_held = plant.force
         state = plant.state
         self._saved[:] = state
+        if self.energy_meter is not None:
+            self._saved_energy = self.energy_meter.state()
         self._last_signals[:] = self.signals
         self._last_target[:] = self.impedance.state
         try:
@@ -266,6 +275,7 @@ class Simulator:
             terms = self._keep_last_finite(terms)
         self.terms = terms
         code = termination_code(state_finite, penetration, speed_squared, self._max_penetration, self._max_dq2, finite)
+        self.ended = code > 0
         return u, saturated, code
 
     def _keep_last_finite(self, terms: tuple[float, ...]) -> tuple[float, ...]:
@@ -275,8 +285,10 @@ class Simulator:
         """
         self.reasons[TERMINATION_NONFINITE_SIGNAL] = nonfinite_signal_reason(self.signals, dict(zip(REWARD_TERMS, terms)))
         plant = self.plant
-        plant.state[:] = self._saved
-        plant.update_contact(plant.q, plant.dq)
+        plant.set_state(self._saved)
+        plant.integrator.impulse = plant.force * self.config.dt  # (``f_ext_mean``: the wall force at the kept state)
+        if self.energy_meter is not None:
+            self.energy_meter.restore(self._saved_energy)
         self.impedance.state[:] = self._last_target
         self.signals[:] = self._last_signals
         return self.reward()
@@ -323,6 +335,7 @@ class Simulator:
             signals=_frozen(self.signals),
             voltage=_frozen(self._u),
             energy=self.energy_meter.state() if self.energy_meter is not None else None,
+            ended=self.ended,
         )
 
     def set_state(self, state: EnvState) -> np.random.Generator | None:
@@ -338,8 +351,7 @@ class Simulator:
         plant = self.plant
         self.parameters = state.plant_parameters
         plant.set_parameters(self.parameters)
-        plant.state[:] = state.plant
-        plant.update_contact(plant.q, plant.dq)
+        plant.set_state(np.asarray(state.plant))
         self.impedance.state[:] = state.impedance
         self.steps = int(state.steps)
         self.signals[:] = state.signals
@@ -358,6 +370,7 @@ class Simulator:
                 raise ValueError("set_state: the snapshot has no energy account (track_energy)")
             self.energy_meter.restore(state.energy)
         self.needs_reset = False
+        self.ended = bool(state.ended)
         return rng
 
 
@@ -496,6 +509,8 @@ class BatchedSimulator:
         force_held = plant.force.copy()
         state = plant.state
         np.copyto(self._saved, state)
+        if self.meters is not None:
+            self._saved_energy = [meter.state() for meter in self.meters]
         np.copyto(self._last_signals, self.signals)
         np.copyto(self._last_target, self.impedance.state)
         if self._nonfinite_reasons:
@@ -557,6 +572,11 @@ class BatchedSimulator:
         plant = self.plant
         plant.state[:, bad] = self._saved[:, bad]
         plant.update_contact(plant.q, plant.dq)
+        impulse = plant.integrator.impulse
+        impulse[bad] = plant.force[bad] * self.config.dt  # (``f_ext_mean``: the wall force at the kept state)
+        if self.meters is not None:
+            for i in np.flatnonzero(bad).tolist():
+                self.meters[i].restore(self._saved_energy[i])
         self.impedance.state[bad] = self._last_target[bad]
         self.signals[bad] = self._last_signals[bad]
         return self.reward()

@@ -10,7 +10,7 @@ to Stable-Baselines3; ``puma-impedance bench`` measures it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Sequence
 
 import numpy as np
@@ -20,7 +20,6 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from ._util import integer
 from .arm import PumaArm
 from .batched import BatchedPlant
 from .config import ConfigParameters, EnvConfig
@@ -28,6 +27,7 @@ from .core import OBS_INDEX, OBS_SIZE, RENDER_MODES, SIGNAL_NAMES, check_action,
 from .plant import PlantParameters
 from .rendering import check_render_every, render_fps_of
 from .simulator import BatchedSimulator, EnvState
+from .validation import integer
 
 __all__ = ["PumaImpedanceVectorEnv", "VectorEnvState", "select_info_rows", "info_row_dicts", "MAX_NUM_ENVS", "MAX_NUM_THREADS"]
 
@@ -517,8 +517,8 @@ class PumaImpedanceVectorEnv(ConfigParameters, VectorEnv):
         if self._needs_reset:
             raise RuntimeError("get_state() before reset(): there is no episode to take a snapshot of")
         if index is not None:
-            return self.simulator.get_state(self._check_index(index))
-        envs = tuple(self.simulator.get_state(i) for i in range(self.num_envs))
+            return self._sub_state(self._check_index(index))
+        envs = tuple(self._sub_state(i) for i in range(self.num_envs))
         autoreset = self._autoreset.copy()
         autoreset.setflags(write=False)
         return VectorEnvState(envs, autoreset)
@@ -538,8 +538,14 @@ class PumaImpedanceVectorEnv(ConfigParameters, VectorEnv):
                 raise ValueError(f"set_state(state, index) takes an EnvState, got {type(state).__name__}")
             if self._needs_reset:
                 raise RuntimeError("set_state(state, index) before the first reset(): reset (or set every sub-env) first")
+            ended = bool(state.ended) or (self.max_episode_steps is not None and state.steps >= self.max_episode_steps)
+            if ended and self.autoreset_mode == AutoresetMode.SAME_STEP:
+                raise ValueError(
+                    "set_state(state, index): the snapshot's episode has ended, and with autoreset_mode=SAME_STEP "
+                    "a sub-env never stands at an ended episode; reset it instead (or use NEXT_STEP or DISABLED)"
+                )
             self.simulator.set_state(i, state)
-            self._autoreset[i] = False
+            self._autoreset[i] = ended
             if i in self._renderers:
                 self._renderers[i].clear_trail()
             return
@@ -556,6 +562,10 @@ class PumaImpedanceVectorEnv(ConfigParameters, VectorEnv):
         self._autoreset[:] = state.autoreset
         self._needs_reset = False
         self._last_step = None
+
+    def _sub_state(self, i: int) -> EnvState:
+        """Sub-env ``i``'s snapshot, with whether its episode ended at the last step (a pending autoreset)."""
+        return replace(self.simulator.get_state(i), ended=bool(self._autoreset[i]))
 
     def _check_index(self, index: Any) -> int:
         if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not 0 <= index < self.num_envs:

@@ -155,6 +155,41 @@ def test_one_sub_env_snapshot_moves_between_vector_and_single_envs() -> None:
         venv.get_state(3)
 
 
+@pytest.mark.parametrize("mode", ["NextStep", "Disabled"])
+def test_a_sub_env_set_from_an_ended_episode_continues_as_the_original(mode: str) -> None:
+    """``set_state(snapshot, i)`` of a sub-env whose episode just ended keeps its pending reset (or refusal)."""
+    venv = PumaImpedanceVectorEnv(2, max_episode_steps=5, autoreset_mode=mode, **NOISY)
+    venv.reset(seed=0)
+    zeros = np.zeros((2, 6))
+    for _ in range(5):
+        *_, truncated, _ = venv.step(zeros)
+    assert truncated.all()
+    twin = copy.deepcopy(venv)
+    snapshot = twin.get_state(0)
+    assert snapshot.ended
+    twin.set_state(snapshot, 0)
+    if mode == "Disabled":
+        for env in (venv, twin):
+            with pytest.raises(RuntimeError, match=r"\[0, 1\] ended"):
+                env.step(zeros)
+        return
+    _assert_same(_run(twin, np.zeros((3, 2, 6))), _run(venv, np.zeros((3, 2, 6))))
+    # a single env's snapshot at a termination moves into a sub-env as ended too, and one at the time limit
+    single = PumaImpedanceEnv(wall_position=0.25, max_penetration=0.1, **{k: v for k, v in NOISY.items() if k != "wall_position"})
+    single.reset(seed=0)
+    assert single.step(np.zeros(6))[2] and single.get_state().ended
+    same = PumaImpedanceVectorEnv(2, max_episode_steps=5, wall_position=0.25, max_penetration=0.1,
+                                  **{k: v for k, v in NOISY.items() if k != "wall_position"})  # fmt: skip
+    same.reset(seed=0)
+    same.set_state(single.get_state(), 1)
+    obs, reward, terminated, truncated, _ = same.step(np.zeros((2, 6)))
+    assert reward[1] == 0.0 and not terminated[1] and not truncated[1]  # (the autoreset step)
+    same_step = PumaImpedanceVectorEnv(2, max_episode_steps=5, autoreset_mode="SameStep", **NOISY)
+    same_step.reset(seed=0)
+    with pytest.raises(ValueError, match="SAME_STEP"):
+        same_step.set_state(snapshot, 0)
+
+
 def test_sb3_vec_env_copies_continue() -> None:
     from puma_impedance_env.sb3_vec_env import PumaSB3VecEnv
 
@@ -228,3 +263,51 @@ def test_residual_wrapper_and_vec_env_copies_continue(route: str) -> None:
         np.testing.assert_array_equal(x[0], y[0])
         np.testing.assert_array_equal(x[1], y[1])
         np.testing.assert_array_equal(x[2], y[2])
+
+
+@pytest.mark.parametrize("route", ["state_same", "state_fresh"])
+def test_residual_wrapper_and_vec_env_snapshots_continue(route: str) -> None:
+    """``get_state``/``set_state`` of the residual layer (and ``pe.get_state`` through it) restore the rule and the base."""
+    from agents import ResidualState, ResidualVecEnv, ResidualWrapper
+
+    def make() -> ResidualWrapper:
+        return ResidualWrapper(gym.make(ENV_ID, **NOISY), "fs", action_repeat=7)
+
+    wrapper = make()
+    wrapper.reset(seed=1)
+    agent = _actions(80, (6,)) / 25.0
+    for a in agent[:30]:
+        wrapper.step(a)
+    snapshot = pickle.loads(pickle.dumps(pe.get_state(wrapper)))
+    assert isinstance(snapshot, ResidualState)
+    expected = [wrapper.step(a) for a in agent[30:]]
+    target = make() if route == "state_fresh" else wrapper
+    pe.set_state(target, snapshot)
+    for a, x in zip(agent[30:], expected):
+        y = target.step(a)
+        np.testing.assert_array_equal(x[0], y[0])
+        assert x[1:4] == y[1:4]
+        np.testing.assert_array_equal(x[4]["base_voltage"], y[4]["base_voltage"])
+    with pytest.raises(ValueError, match="ResidualWrapper"):
+        pe.set_state(target, target.unwrapped.get_state())  # (an EnvState lacks the rule's and the base's state)
+
+    def make_vec() -> ResidualVecEnv:
+        return ResidualVecEnv(2, "fs", action_repeat=5, seed=0, max_episode_steps=120, **NOISY)
+
+    venv = make_vec()
+    venv.reset()
+    batch = _actions(60, (2, 6)) / 25.0
+    for a in batch[:20]:
+        venv.step(a)
+    state = pickle.loads(pickle.dumps(venv.get_state()))
+    expected = [venv.step(a) for a in batch[20:]]  # through an end of episode and its reset
+    other = make_vec() if route == "state_fresh" else venv
+    if route == "state_fresh":
+        other.reset()
+    other.set_state(state)
+    for a, x in zip(batch[20:], expected):
+        y = other.step(a)
+        for u, v in zip(x[:3], y[:3]):
+            np.testing.assert_array_equal(u, v)
+    with pytest.raises(ValueError, match="2 envs"):
+        other.set_state(ResidualState(state.env, state.rule, state.observation[:1]))
