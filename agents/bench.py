@@ -116,7 +116,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="benchmark the single and batched envs against peers and the Pinocchio limit",
         description="Times every case in one process, interleaved; a case's figure is the median over the repeats. "
         f"Targets: {targets}. Those at the largest N are defined at N = {at_n}: with a smaller largest N "
-        "(--quick, --num-envs) their 'met' column does not apply.",
+        "(--quick, --num-envs) their 'met' column does not apply; nor does that of the whole-job targets "
+        f"({', '.join(WORKLOAD_TARGETS)}) under --quick, whose jobs are shortened.",
     )
     p.add_argument("--json", default=None, metavar="PATH", help="write the results to this JSON file")
     p.add_argument("--plot", default=None, metavar="PATH", help="save a plot of cost per env-step against N")
@@ -671,6 +672,8 @@ def format_table(r: dict[str, Any]) -> str:
         value = "n/a" if t["value"] is None else f"{t['value']:.2f}"
         met = "n/a" if t["met"] is None else ("yes" if t["met"] else "NO")
         where = f"target at {_size_label(name)} = {t['defined_at']}, measured at {t['n']}"
+        if t["met"] is None and t["value"] is not None and t["n"] == t["defined_at"]:
+            where += ", with --quick's shortened job"
         lines.append(f"{name:<{width}} {value:>10} {t['target']:>8}  {met:<4} ({t['what']}; {where})")
     return "\n".join(lines)
 

@@ -272,6 +272,12 @@ class CompareConfig:
                 raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
         if not isinstance(self.overrides, dict) or any(a not in GRID_ALGOS for a in self.overrides):
             raise ValueError(f"overrides must map algorithms ({', '.join(GRID_ALGOS)}) to hyperparameters, got {self.overrides!r}")
+        from .training import check_overrides  # (SB3: only once a study is configured)
+
+        for algo, values in self.overrides.items():
+            if not isinstance(values, dict):
+                raise ValueError(f"overrides[{algo!r}] must map hyperparameters to values, got {values!r}")
+            check_overrides(algo, values)
         if self.num_cpus is not None and self.num_cpus < 1:
             raise ValueError(f"num_cpus must be >= 1, got {self.num_cpus!r}")
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import ast
 import importlib
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -22,7 +23,7 @@ import yaml
 
 from puma_impedance_env.registration import ENV_ID
 
-__all__ = ["ALGORITHMS", "HYPERPARAMS_DIR", "ZooHyperparams", "load_hyperparams", "import_by_name"]
+__all__ = ["ALGORITHMS", "HYPERPARAMS_DIR", "HYPERPARAMETER_CHECKS", "ZooHyperparams", "check_hyperparameters", "load_hyperparams", "import_by_name"]
 
 #: algorithms supported by ``puma-impedance train``.
 ALGORITHMS: tuple[str, ...] = ("sac", "td3", "ppo")
@@ -65,12 +66,76 @@ def _literal_call(text: str, what: str) -> Any:
 
 
 def _schedule(value: Any, name: str) -> float | Callable[[float], float]:
+    """A number, or ``"lin_<start>"`` (linear from ``start`` to 0 over the training); positive and finite."""
+    if callable(value):
+        return value
+    text = value[4:] if isinstance(value, str) and value.startswith("lin_") else value
+    try:
+        if isinstance(text, bool):
+            raise TypeError
+        start = float(text)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a positive number or 'lin_<positive number>', got {value!r}") from None
+    if not (math.isfinite(start) and start > 0.0):
+        raise ValueError(f"{name} must be a positive number or 'lin_<positive number>', got {value!r}")
     if isinstance(value, str):
-        if value.startswith("lin_"):
-            start = float(value[4:])
-            return lambda progress_remaining: progress_remaining * start
-        raise ValueError(f"{name} must be a number or 'lin_<value>', got {value!r}")
-    return float(value)
+        return lambda progress_remaining: progress_remaining * start
+    return start
+
+
+def _number(low: float, high: float, integer: bool = False, low_open: bool = False, extra: tuple = ()) -> Callable:
+    """A check of a hyperparameter in ``[low, high]`` (``(low, high]`` if ``low_open``), or one of ``extra``."""
+
+    def check(name: str, value: Any) -> Any:
+        if any(value == e and type(value) is type(e) for e in extra):
+            return value
+        kind = "an integer" if integer else "a number"
+        bracket = "(" if low_open else "["
+        allowed = f"{kind} in {bracket}{low:g}, {high:g}]" + (f" or one of {list(extra)}" if extra else "")
+        ok = not isinstance(value, bool) and isinstance(value, (int, float)) and (not integer or float(value).is_integer())
+        if ok:
+            v = float(value)
+            ok = math.isfinite(v) and (low < v if low_open else low <= v) and v <= high
+        if not ok:
+            raise ValueError(f"hyperparameter {name} must be {allowed}, got {value!r}")
+        return int(value) if integer else float(value)
+
+    return check
+
+
+#: range checks of the numeric hyperparameters of SAC, TD3 and PPO that SB3 takes without checking
+#: (the others go to the algorithm's constructor, whose errors ``train`` reports)
+HYPERPARAMETER_CHECKS: dict[str, Callable[[str, Any], Any]] = {
+    "gamma": _number(0.0, 1.0, low_open=True),
+    "gae_lambda": _number(0.0, 1.0),
+    "tau": _number(0.0, 1.0, low_open=True),
+    "batch_size": _number(1, 10**7, integer=True),
+    "n_steps": _number(1, 10**7, integer=True),
+    "n_epochs": _number(1, 10**4, integer=True),
+    "buffer_size": _number(1, 10**9, integer=True),
+    "learning_starts": _number(0, 10**9, integer=True),
+    "gradient_steps": _number(1, 10**4, integer=True, extra=(-1,)),
+    "policy_delay": _number(1, 10**4, integer=True),
+    "vf_coef": _number(0.0, 1e6),
+    "max_grad_norm": _number(0.0, 1e12, low_open=True),
+    "target_policy_noise": _number(0.0, 1e6),
+    "target_noise_clip": _number(0.0, 1e6),
+}
+
+
+def check_hyperparameters(kwargs: dict[str, Any]) -> dict[str, Any]:
+    """``kwargs`` with ``learning_rate``/``clip_range`` as schedules and every key of :data:`HYPERPARAMETER_CHECKS` checked.
+
+    :raises ValueError: naming the hyperparameter and its allowed range.
+    """
+    out = dict(kwargs)
+    for key in ("learning_rate", "clip_range"):
+        if key in out:
+            out[key] = _schedule(out[key], key)
+    for key, check in HYPERPARAMETER_CHECKS.items():
+        if key in out:
+            out[key] = check(key, out[key])
+    return out
 
 
 @dataclass
@@ -103,6 +168,8 @@ class ZooHyperparams:
         """
         if algo not in ALGORITHMS:
             raise ValueError(f"algo must be one of {ALGORITHMS}, got {algo!r}")
+        if not isinstance(raw, dict):
+            raise ValueError(f"the hyperparameters of an env must be a mapping, got {raw!r}")
         params = dict(raw)
         bad = [k for k in _UNSUPPORTED if k in params]
         if bad:
@@ -119,9 +186,7 @@ class ZooHyperparams:
         monitor_kwargs = _literal_call(monitor, "monitor_kwargs") if isinstance(monitor, str) else dict(monitor)
         if "policy_kwargs" in params and isinstance(params["policy_kwargs"], str):
             params["policy_kwargs"] = _literal_call(params["policy_kwargs"], "policy_kwargs")
-        for key in ("learning_rate", "clip_range"):
-            if key in params:
-                params[key] = _schedule(params[key], key)
+        params = check_hyperparameters(params)
         noise_type = params.pop("noise_type", None)
         noise_std = params.pop("noise_std", None)
         if noise_type is not None:
@@ -163,8 +228,13 @@ def load_hyperparams(algo: str, path: str | Path | None = None, env_id: str = EN
     file = Path(path) if path is not None else HYPERPARAMS_DIR / f"{algo}.yml"
     if not file.is_file():
         raise ValueError(f"hyperparameter file not found: {file}")
-    with open(file) as fh:
-        data = yaml.safe_load(fh) or {}
+    try:
+        with open(file) as fh:
+            data = yaml.safe_load(fh) or {}
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{file} is not valid YAML: {' '.join(str(exc).split())}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{file} must hold a mapping of env ids to hyperparameters, got a {type(data).__name__}")
     if env_id not in data:
         raise ValueError(f"{file} has no entry for {env_id!r} (keys: {sorted(data)})")
     return ZooHyperparams.from_dict(algo, data[env_id])

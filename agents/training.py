@@ -41,7 +41,7 @@ import numpy as np
 from puma_impedance_env.config import EnvConfig
 
 from .envs import EVAL_CALLBACK_SEED, condition_kwargs, make_residual_env, SeedCycle
-from .hyperparams import ALGORITHMS, load_hyperparams
+from .hyperparams import ALGORITHMS, check_hyperparameters, load_hyperparams
 from .residual import BASE_NAMES, REWARD_TERMS
 
 __all__ = [
@@ -400,6 +400,25 @@ class _Plan:
     algo_kwargs: dict[str, Any]
 
 
+def check_overrides(algo: str, overrides: dict[str, Any]) -> None:
+    """Refuse ``--set`` keys that are not hyperparameters of ``algo`` (or that ``train`` fixes), and bad values.
+
+    :raises ValueError: naming the keys and the known ones, or the value and its range.
+    """
+    accepted = {
+        name for name in inspect.signature(algorithm_class(algo).__init__).parameters
+        if not name.startswith("_") and name not in ("self", "policy", "env")
+    }  # fmt: skip
+    fixed = {"seed", "verbose", "tensorboard_log", "device"}
+    unknown = sorted(k for k in overrides if k not in accepted or k in fixed)
+    if unknown:
+        raise ValueError(
+            f"--set {', '.join(unknown)}: not a hyperparameter of {algo.upper()} that --set can change "
+            f"(known: {', '.join(sorted(accepted - fixed))})"
+        )
+    check_hyperparameters(overrides)
+
+
 def _plan(config: TrainConfig) -> _Plan:
     """Check every setting of ``config`` (hyperparameter file and overrides included) without writing anything."""
     hp = load_hyperparams(config.algo, config.hyperparams)
@@ -427,19 +446,8 @@ def _plan(config: TrainConfig) -> _Plan:
         unsupported = sorted(set(monitor_kwargs) - {"info_keywords", "allow_early_resets"})
         if unsupported:
             raise ValueError(f"vec_env='batched' logs through VecMonitor, which has no {unsupported}: use 'dummy'")
-    algo_kwargs = dict(hp.algo_kwargs)
-    algo_kwargs.update(config.overrides)
-    accepted = {
-        name for name in inspect.signature(algorithm_class(config.algo).__init__).parameters
-        if not name.startswith("_") and name not in ("self", "policy", "env")
-    }  # fmt: skip
-    fixed = {"seed", "verbose", "tensorboard_log", "device"}
-    unknown = sorted(k for k in config.overrides if k not in accepted or k in fixed)
-    if unknown:
-        raise ValueError(
-            f"--set {', '.join(unknown)}: not a hyperparameter of {config.algo.upper()} that --set can change "
-            f"(known: {', '.join(sorted(accepted - fixed))})"
-        )
+    check_overrides(config.algo, config.overrides)
+    algo_kwargs = check_hyperparameters({**hp.algo_kwargs, **config.overrides})
     if config.tensorboard:
         try:
             import tensorboard  # noqa: F401
@@ -552,7 +560,7 @@ def train(config: TrainConfig) -> TrainResult:
                 device="cpu",
                 **plan.algo_kwargs,
             )
-        except (ValueError, TypeError) as exc:  # a hyperparameter value SB3 refuses: leave nothing behind
+        except (ValueError, TypeError, AssertionError, RuntimeError) as exc:  # a value SB3 or torch refuses: leave nothing behind
             for closable in (env, eval_env):
                 if closable is not None:
                     closable.close()

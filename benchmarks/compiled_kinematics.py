@@ -27,6 +27,7 @@ The output holds timings: it differs from run to run, like ``docs/bench/bench.js
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
 import json
 import math
 import platform
@@ -40,18 +41,12 @@ import pinocchio as pin
 
 from puma_impedance_env.vector_env import PumaImpedanceVectorEnv
 
-try:
-    import numba
-except ImportError as exc:  # pragma: no cover - an optional measurement
-    raise SystemExit(f"this benchmark needs Numba (pip install numba): {exc}") from exc
-
 SIZES = (8, 256)
 ACTION_BANK = 64
 #: env steps before the timed ones: by then every arm has reached its wall (two kinematics updates per step)
 WARM_UP = 1500
 
 
-@numba.njit(cache=True, nogil=True)
 def forward_kernel(q: np.ndarray, H: np.ndarray, tip_H: np.ndarray, T: np.ndarray, tip: np.ndarray) -> None:
     """Joint placements ``T`` (nj, N, 3, 4) and the tip's (N, 3, 4) of configurations ``q`` (N, nj).
 
@@ -83,7 +78,6 @@ def forward_kernel(q: np.ndarray, H: np.ndarray, tip_H: np.ndarray, T: np.ndarra
                 tip[n, r, k] = x0 * tip_H[0, k] + x1 * tip_H[1, k] + x2 * tip_H[2, k] + x3 * tip_H[3, k]
 
 
-@numba.njit(cache=True, nogil=True)
 def pose_and_rate_kernel(T: np.ndarray, tip: np.ndarray, dq: np.ndarray, out: np.ndarray) -> None:
     """``[x, x']`` (N, 12): the tip twist ``sum_j [z_j x (p - p_j); z_j] q'_j`` and eq. (48)'s angles and rates."""
     nj, n_envs = T.shape[0], T.shape[1]
@@ -108,6 +102,24 @@ def pose_and_rate_kernel(T: np.ndarray, tip: np.ndarray, dq: np.ndarray, out: np
         out[n, 0], out[n, 1], out[n, 2], out[n, 3], out[n, 4], out[n, 5] = px, py, pz, roll, pitch, yaw
         out[n, 6], out[n, 7], out[n, 8] = vx, vy, vz
         out[n, 9], out[n, 10], out[n, 11] = roll_rate, cy * wy - sy * wx, wz + math.sin(pitch) * roll_rate
+
+
+_COMPILED: dict[str, Callable[..., None]] = {}
+
+
+def compiled() -> dict[str, Callable[..., None]]:
+    """The two kernels compiled by Numba (once; cached on disk), by name.
+
+    :raises SystemExit: without Numba.
+    """
+    if not _COMPILED:
+        try:
+            import numba
+        except ImportError as exc:
+            raise SystemExit(f"this benchmark needs Numba (pip install numba): {exc}") from exc
+        for kernel in (forward_kernel, pose_and_rate_kernel):
+            _COMPILED[kernel.__name__] = numba.njit(cache=True, nogil=True)(kernel)
+    return _COMPILED
 
 
 def _matrix(placement: pin.SE3) -> np.ndarray:
@@ -135,18 +147,20 @@ class _Laws:
         self.tip = np.zeros((n, 3, 4))
         self.out_numpy = np.zeros((n, 12))
         self.out_numba = np.zeros((n, 12))
+        kernels = compiled()
+        self._forward, self._pose = kernels["forward_kernel"], kernels["pose_and_rate_kernel"]
 
     def forward_numpy(self) -> None:
         self.kin.forward(self.q)
 
     def forward_numba(self) -> None:
-        forward_kernel(self.q, self.H, self.tip_H, self.T, self.tip)
+        self._forward(self.q, self.H, self.tip_H, self.T, self.tip)
 
     def pose_numpy(self) -> None:
         self.kin.pose_and_rate(self.dq, out=self.out_numpy)
 
     def pose_numba(self) -> None:
-        pose_and_rate_kernel(self.T, self.tip, self.dq, self.out_numba)
+        self._pose(self.T, self.tip, self.dq, self.out_numba)
 
     def difference(self) -> float:
         """Largest difference of every result (placements, tip rotation, ``[x, x']``) between the two."""
@@ -273,7 +287,7 @@ def run(repeats: int, block_seconds: float) -> dict[str, Any]:
         "machine": {
             "python": platform.python_version(),
             "numpy": np.__version__,
-            "numba": numba.__version__,
+            "numba": importlib.metadata.version("numba"),
             "pinocchio": pin.__version__,
         },
         "settings": {"repeats": repeats, "block_seconds": block_seconds, "threads": 1, "warm_up_steps": WARM_UP},
@@ -290,6 +304,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.repeats < 1 or not args.block_seconds > 0:
         parser.error("--repeats must be >= 1 and --block-seconds > 0")
+    compiled()  # (a clear message without Numba, before anything is built)
     result = run(args.repeats, args.block_seconds)
     text = json.dumps(result, indent=1)
     print(text)

@@ -12,10 +12,14 @@ from puma_impedance_env.arm import PUMA560_LINKS, DHLink
 from puma_impedance_env.core import OBS_INDEX
 from puma_impedance_env.kinematics import wrap_angle, wrap_angles
 from puma_impedance_env.task import ImpedanceIntegrator, SecondOrderReference, TargetImpedance
+from puma_impedance_env.validation import flag, integer, real_number
 
-from .common import ImpedancePolicy, TaskSpaceKinematics, lyapunov_solution
+from .common import MAX_GAIN, ImpedancePolicy, TaskSpaceKinematics, lyapunov_solution
 
-__all__ = ["FourierSeriesImpedanceController", "FourierSeriesEstimator", "PeriodLayout"]
+__all__ = ["FourierSeriesImpedanceController", "FourierSeriesEstimator", "PeriodLayout", "MAX_TERMS"]
+
+#: the most Fourier terms of the estimate (28) (the paper uses 5)
+MAX_TERMS = 1000
 
 
 class FourierSeriesEstimator:
@@ -29,33 +33,26 @@ class FourierSeriesEstimator:
     controller folds it into its period map and passes it to :meth:`adapt`.  Batched
     methods and their one-row forms (``*_one``, row 0) stand side by side.
 
-    :param n_terms: ``Upsilon``, number of Fourier terms (>= 1).
-    :param frequency: ``w`` (rad/s) of ``Z(t) = [1, cos wt, sin wt, cos 2wt, sin 2wt, ...]``.
-    :param gamma: ``Gamma = gamma I`` (> 0).
-    :param sigma: sigma-modification (>= 0).
+    :param n_terms: ``Upsilon``, number of Fourier terms, in [1, 1000].
+    :param frequency: ``w`` (rad/s, in [0, 1e6]) of ``Z(t) = [1, cos wt, sin wt, cos 2wt, sin 2wt, ...]``.
+    :param gamma: ``Gamma = gamma I``, in [1e-12, 1e12].
+    :param sigma: sigma-modification, in [0, gamma / dt] (the decay per period in [0, 1]).
     :param P: the 2x2 solution of (34).
     :param dt: control period (s).
     """
 
     def __init__(self, n_terms: int, frequency: float, gamma: float, sigma: float, P: np.ndarray, dt: float) -> None:
-        if int(n_terms) != n_terms or n_terms < 1:
-            raise ValueError(f"n_terms must be an integer >= 1, got {n_terms!r}")
-        if not (math.isfinite(frequency) and frequency >= 0):
-            raise ValueError(f"frequency must be finite and >= 0 rad/s, got {frequency!r}")
-        if not (math.isfinite(gamma) and gamma > 0):
-            raise ValueError(f"gamma must be finite and > 0, got {gamma!r}")
-        if not (math.isfinite(sigma) and sigma >= 0):
-            raise ValueError(f"sigma must be finite and >= 0, got {sigma!r}")
-        self.n_terms = int(n_terms)
-        self.frequency = float(frequency)
-        self.gamma = float(gamma)
-        self.sigma = float(sigma)
-        self.P = np.asarray(P, dtype=float)
+        self.n_terms = integer(n_terms, "n_terms", minimum=1, maximum=MAX_TERMS)
+        self.frequency = real_number(frequency, "frequency", minimum=0.0, maximum=1e6, unit="rad/s")
+        # (the paper's 1e-5, and 1e-6 for a faster adaptation, well inside; below 1e-12 the step dt/gamma of (31) blows up)
+        self.gamma = real_number(gamma, "gamma", minimum=1e-12, maximum=1e12)
         self.dt = float(dt)
+        self.sigma = real_number(sigma, "sigma", minimum=0.0, maximum=self.gamma / self.dt)
+        self.P = np.asarray(P, dtype=float)
         self.gain = self.dt / self.gamma
         """``dt / gamma``, the Euler step of (31)."""
         self.decay = 1.0 - self.gain * self.sigma
-        """``1 - dt sigma / gamma``, the sigma-modification's factor per period."""
+        """``1 - dt sigma / gamma``, the sigma-modification's factor per period (in [0, 1]: ``sigma <= gamma / dt``)."""
         self._harmonics = np.arange(1, self.n_terms // 2 + 1, dtype=float)
         self._Z = np.zeros(self.n_terms)
         self._Z[0] = 1.0
@@ -238,11 +235,11 @@ class FourierSeriesImpedanceController(ImpedancePolicy):
 
     :param env: the env in any form, or its ``EnvConfig`` (nominal parameters: control period,
         desired trajectory frequency); see :class:`~controllers.common.base.ImpedancePolicy`.
-    :param kp: ``K_p`` (V/m on positions; 1/s^2 in the reference model). Paper: 8000.
-    :param kd: ``K_d`` (V s/m). Paper: 80.
-    :param gamma: ``Gamma`` (scalar: ``Gamma = gamma I``). Paper: 1e-5.
-    :param sigma: sigma-modification ``sigma`` (>= 0). Paper: 0.
-    :param n_terms: ``Upsilon``, number of Fourier terms (>= 1). Paper: 5.
+    :param kp: ``K_p`` (V/m on positions; 1/s^2 in the reference model). in (0, 1e12]. Paper: 8000.
+    :param kd: ``K_d`` (V s/m), in (0, 1e12]. Paper: 80.
+    :param gamma: ``Gamma`` (scalar: ``Gamma = gamma I``), in [1e-12, 1e12]. Paper: 1e-5.
+    :param sigma: sigma-modification ``sigma``, in [0, gamma / dt]. Paper: 0.
+    :param n_terms: ``Upsilon``, number of Fourier terms, in [1, 1000]. Paper: 5.
     :param frequency: ``w`` (rad/s); default the task's angular frequency (pi rad/s).
     :param lyapunov_q: ``Q`` of (34) (2x2 SPD), default identity.
     :param target_impedance: ``M_R, B_R, K_R``; default the paper's 0.5, 100, 1500.
@@ -275,14 +272,12 @@ class FourierSeriesImpedanceController(ImpedancePolicy):
             target_impedance=target_impedance, corrective=corrective, mapping=mapping, links=tuple(links),
             feedforward=feedforward,
         )  # fmt: skip
-        for name, value in (("kp", kp), ("kd", kd)):
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be finite and > 0, got {value!r}")
-        if mapping not in ("inverse", "transpose"):
+        self.kp = real_number(kp, "kp", positive=True, maximum=MAX_GAIN)
+        self.kd = real_number(kd, "kd", positive=True, maximum=MAX_GAIN)
+        if not isinstance(mapping, str) or mapping not in ("inverse", "transpose"):
             raise ValueError(f"mapping must be 'inverse' or 'transpose', got {mapping!r}")
-        self.kp, self.kd = float(kp), float(kd)
-        self.corrective = bool(corrective)
-        self.feedforward = bool(feedforward)
+        self.corrective = flag(corrective, "corrective")
+        self.feedforward = flag(feedforward, "feedforward")
         self.mapping = mapping
         self.P = lyapunov_solution(self.kp, self.kd, lyapunov_q)
         w = self.config.trajectory.angular_frequency if frequency is None else frequency

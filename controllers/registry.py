@@ -8,6 +8,7 @@ some of its arguments fixed (``"fs_no_corrective"`` is the FS controller with
 
 from __future__ import annotations
 
+import inspect
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -85,4 +86,8 @@ def make_controller(name: str, env: Any, **overrides: Any) -> Any:
     entry = CONTROLLERS.get(name)
     if entry is None:
         raise ValueError(f"controller must be one of {list(CONTROLLERS)}, got {name!r}")
+    accepted = [p for p in inspect.signature(entry.cls.__init__).parameters if p not in ("self", "env")]
+    unknown = sorted(set(overrides) - set(accepted))
+    if unknown:
+        raise ValueError(f"{name}: unknown controller argument(s) {unknown}; allowed: {accepted}")
     return entry.cls(env, **{**entry.defaults, **overrides})

@@ -10,11 +10,11 @@ import numpy as np
 
 from puma_impedance_env.arm import PUMA560_LINKS, DHLink
 from puma_impedance_env.core import OBS_INDEX
-from puma_impedance_env.motors import MotorParameters
-
 from puma_impedance_env.kinematics import wrap_angles
+from puma_impedance_env.motors import MotorParameters
+from puma_impedance_env.validation import real_array
 
-from .common import ImpedancePolicy, TaskSpaceKinematics
+from .common import MAX_GAIN, ImpedancePolicy, TaskSpaceKinematics
 
 _Q, _DQ, _CURRENT = OBS_INDEX["q"], OBS_INDEX["dq"], OBS_INDEX["current"]
 _XD, _DXD, _FORCE = OBS_INDEX["x_d"], OBS_INDEX["dx_d"], OBS_INDEX["f_ext"]
@@ -35,8 +35,8 @@ class VoltageImpedanceController(ImpedancePolicy):
 
     :param env: the env in any form, or its ``EnvConfig`` (nominal motor parameters and control
         period); see :class:`~controllers.common.base.ImpedancePolicy`.
-    :param damping: ``B_R`` (N s/m), scalar or (6,). Paper: 100.
-    :param stiffness: ``K_R`` (N/m), scalar or (6,). Paper: 1500.
+    :param damping: ``B_R`` (N s/m), scalar or (6,), each in (0, 1e12]. Paper: 100.
+    :param stiffness: ``K_R`` (N/m), scalar or (6,), each in [0, 1e12]. Paper: 1500.
     :param motor: the controller's nominal motor model (default ``env.unwrapped.motor``).
     :param links: the controller's nominal DH model.
     """
@@ -51,12 +51,8 @@ class VoltageImpedanceController(ImpedancePolicy):
     ) -> None:
         super().__init__(env)
         self.parameters = dict(damping=damping, stiffness=stiffness, motor=motor, links=tuple(links))
-        self.damping = np.broadcast_to(np.asarray(damping, dtype=float), (6,)).copy()
-        self.stiffness = np.broadcast_to(np.asarray(stiffness, dtype=float), (6,)).copy()
-        if not np.all(np.isfinite(self.damping)) or np.any(self.damping <= 0):
-            raise ValueError(f"damping (B_R) must be finite and > 0, got {damping!r}")
-        if not np.all(np.isfinite(self.stiffness)) or np.any(self.stiffness < 0):
-            raise ValueError(f"stiffness (K_R) must be finite and >= 0, got {stiffness!r}")
+        self.damping = real_array(damping, "damping (B_R)", 6, positive=True, maximum=MAX_GAIN).copy()
+        self.stiffness = real_array(stiffness, "stiffness (K_R)", 6, minimum=0.0, maximum=MAX_GAIN).copy()
         if motor is None:
             self.motor = self.config.motor
         else:

@@ -25,8 +25,8 @@ from typing import Sequence
 import numpy as np
 import pinocchio as pin
 
-from ._util import real_array, real_number
 from .kinematics import rpy_from_rotation, rpy_rate_inverse
+from .validation import real_array, real_number
 
 __all__ = [
     "DHLink",

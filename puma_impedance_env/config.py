@@ -18,7 +18,6 @@ from typing import Any
 
 import numpy as np
 
-from ._util import flag, integer, real_array, real_number
 from .arm import PAPER_INITIAL_JOINT_POSITIONS, PUMA560_LINKS, DHLink
 from .contact import WallParameters
 from .core import RewardWeights
@@ -26,6 +25,7 @@ from .motors import MotorParameters
 from .plant import PlantParameters
 from .randomization import DomainRandomization, SensorNoise
 from .task import CircleTrajectory, TargetImpedance
+from .validation import flag, integer, real_array, real_number
 
 __all__ = [
     "EnvConfig",

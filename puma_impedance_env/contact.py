@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from ._util import real_number
+from .validation import real_number
 
 __all__ = ["WallParameters", "WALL_LIMITS", "wall_force", "wall_force_batch"]
 

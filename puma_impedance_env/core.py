@@ -29,8 +29,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ._util import coerce_dataclass, real_number
 from .kinematics import wrap_angle, wrap_angles
+from .validation import coerce_dataclass, real_number
 
 __all__ = [
     "OBSERVATION_LAYOUT",

@@ -16,7 +16,7 @@ from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
 from .arm import PAPER_INITIAL_JOINT_POSITIONS, PUMA560_LINKS, DHLink, PumaArm
-from .config import ConfigParameters, EnvConfig
+from .config import DEFAULTS, ConfigParameters, EnvConfig
 from .core import OBS_INDEX, OBS_SIZE, RENDER_MODES, SIGNAL_NAMES, RewardWeights, check_action, check_render_mode
 from .motors import MotorParameters
 from .plant import ElectromechanicalPlant, EnergyMeter, PlantParameters
@@ -92,7 +92,8 @@ class PumaImpedanceEnv(ConfigParameters, gym.Env[np.ndarray, np.ndarray]):
     ``info`` after a step also holds ``voltage`` (applied), ``saturated``, the reward terms,
     ``position_error``, ``orientation_error``, ``termination_reason`` and ``f_ext_mean``: the
     wall's force averaged over the period (its impulse over ``dt``, N), which differs from the
-    sampled ``f_ext`` when a stiff contact rings within the period.
+    sampled ``f_ext`` when a stiff contact rings within the period (on a step that went
+    non-finite, whose last finite state is kept, it is the wall force at that state).
 
     ## Rewards
 
@@ -210,7 +211,11 @@ class PumaImpedanceEnv(ConfigParameters, gym.Env[np.ndarray, np.ndarray]):
         track_energy: bool = False,
         render_mode: str | None = None,
         render_every: int | None = None,
+        **unknown: Any,
     ) -> None:
+        if unknown:  # (a ValueError naming them, as every other argument error; not Python's TypeError)
+            allowed = sorted([*DEFAULTS, "render_mode", "render_every"])
+            raise ValueError(f"unknown env argument(s) {sorted(unknown)}; allowed: {allowed}")
         check_render_mode(render_mode)
         self.config = EnvConfig.from_kwargs(
             motor=motor, wall_position=wall_position, wall_stiffness=wall_stiffness, wall_damping=wall_damping,
@@ -338,20 +343,48 @@ class PumaImpedanceEnv(ConfigParameters, gym.Env[np.ndarray, np.ndarray]):
 
 
 # --- snapshots through Gymnasium's wrappers --------------------------------------------------------
-def get_state(env: gym.Env) -> EnvState:
-    """The snapshot of a (wrapped) ``PumaImpedance-v0`` env: ``env.unwrapped.get_state()``."""
-    return env.unwrapped.get_state()
+def _snapshot_layer(env: gym.Env) -> gym.Wrapper | None:
+    """The outermost wrapper of ``env`` with a snapshot of its own (``get_state``/``set_state`` on its class)."""
+    layer: Any = env
+    while isinstance(layer, gym.Wrapper):
+        kind = type(layer)
+        if callable(getattr(kind, "get_state", None)) and callable(getattr(kind, "set_state", None)):
+            return layer
+        layer = layer.env
+    return None
 
 
-def set_state(env: gym.Env, state: EnvState) -> None:
+def get_state(env: gym.Env) -> Any:
+    """The snapshot of a (wrapped) ``PumaImpedance-v0`` env: ``env.unwrapped.get_state()``.
+
+    If a wrapper keeps a state of its own and takes snapshots of it (the residual layer's
+    ``ResidualWrapper``), the outermost such wrapper's ``get_state()`` instead (its snapshot
+    holds the env's).
+    """
+    layer = _snapshot_layer(env)
+    return layer.get_state() if layer is not None else env.unwrapped.get_state()
+
+
+def set_state(env: gym.Env, state: Any) -> None:
     """Continue a (wrapped) env from ``state``, its wrappers' episode bookkeeping included.
 
     An env that was never reset is reset first, through its wrappers (so that
     ``OrderEnforcing`` and the passive env checker see a reset); then the simulator is
     restored (``env.unwrapped.set_state``) and a ``TimeLimit``'s step count is set to the
     snapshot's, so the episode truncates when the original would.  Other wrappers with
-    episode state of their own (episode statistics, say) keep theirs.
+    episode state of their own (episode statistics, say) keep theirs.  A wrapper with a
+    snapshot of its own (see :func:`get_state`) restores from it, and refuses a bare
+    ``EnvState`` (which lacks its state).
     """
+    own = _snapshot_layer(env)
+    if own is not None:
+        if isinstance(state, EnvState):
+            raise ValueError(
+                f"set_state: this env's {type(own).__name__} keeps a state of its own that an EnvState lacks; "
+                f"restore it from get_state(env) taken through the same wrappers"
+            )
+        own.set_state(state)
+        return
     from gymnasium.wrappers import OrderEnforcing, TimeLimit
 
     layers = []

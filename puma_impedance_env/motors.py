@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from ._util import coerce_dataclass, real_array, real_number
+from .validation import coerce_dataclass, real_array, real_number
 
 __all__ = ["MotorParameters", "GEAR_RATIOS_PUMA560", "MOTOR_LIMITS"]
 

@@ -14,14 +14,15 @@ from typing import Any
 
 import numpy as np
 
-from ._util import range_text
 from .arm import LINK_LIMITS
 from .config import INITIAL_JOINT_RANGE, MAX_SUBSTEPS, MIN_SAMPLES_PER_LAP, SCALAR_LIMITS
 from .contact import WALL_LIMITS, WallParameters
 from .core import MAX_REWARD_WEIGHT, RENDER_MODES, RewardWeights
 from .motors import MOTOR_LIMITS, MotorParameters
 from .randomization import NOISE_LIMITS, RANDOMIZATION_LIMITS, DomainRandomization, SensorNoise
+from .rendering import PICTURE_RATE, default_render_every
 from .task import IMPEDANCE_LIMITS, TRAJECTORY_LIMITS, CircleTrajectory, TargetImpedance
+from .validation import range_text
 from .vector_env import MAX_NUM_ENVS, MAX_NUM_THREADS
 
 __all__ = ["parameter_rows", "parameter_table"]
@@ -100,6 +101,8 @@ def parameter_rows() -> list[tuple[str, str, str, str]]:
         rows.append((name, _default(default), f"a real number in {_interval(low, high, unit)}", "termination bound"))
     rows.append(("track_energy", "False", "True or False", ""))
     rows.append(("render_mode", "None", " or ".join(f'"{m}"' for m in RENDER_MODES) + ", or None", ""))
+    rows.append(("render_every", f"None ({default_render_every(1e-3)} at 1 ms)", "an integer >= 1, or None",
+                 f"steps between two drawings; None: {PICTURE_RATE:g} per simulated second"))  # fmt: skip
     rows.append(("num_envs (vector env)", "1", f"an integer in [1, {MAX_NUM_ENVS}]", ""))
     rows.append(("max_episode_steps (vector env)", "4000", "an integer >= 1, or None", ""))
     rows.append(("num_threads (vector env)", "1", f"an integer in [1, {MAX_NUM_THREADS}]", ""))

@@ -22,8 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from ._util import coerce_dataclass, real_number, real_pair
 from .plant import PlantParameters
+from .validation import coerce_dataclass, real_number, real_pair
 
 __all__ = ["DomainRandomization", "SensorNoise", "NoiseStreams", "NoiseState", "RANDOMIZATION_LIMITS", "NOISE_LIMITS"]
 

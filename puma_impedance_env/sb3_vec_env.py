@@ -27,6 +27,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env import VecEnv
 
+from .validation import integer
 from .vector_env import PumaImpedanceVectorEnv, info_row_dicts
 
 __all__ = ["BatchedVecEnvBase", "PumaSB3VecEnv"]
@@ -46,6 +47,10 @@ class BatchedVecEnvBase(VecEnv):
 
     def close(self) -> None:
         self.venv.close()
+
+    def seed(self, seed: int | None = None) -> Sequence[None | int]:
+        """Seeds of the next reset: ``seed + i`` for sub-env ``i`` (an integer >= 0), or ``None`` (random)."""
+        return super().seed(None if seed is None else integer(seed, "seed", minimum=0))
 
     def get_images(self) -> Sequence[np.ndarray | None]:
         if self.render_mode != "rgb_array":

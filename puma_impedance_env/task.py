@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 from scipy.linalg import expm
 
-from ._util import coerce_dataclass, real_array, real_number
+from .validation import coerce_dataclass, real_array, real_number
 
 __all__ = [
     "CircleTrajectory",

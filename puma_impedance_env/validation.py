@@ -1,4 +1,4 @@
-"""Small shared helpers: parameter coercion and the checks of every argument, one rule for all.
+"""The checks of every argument, one rule for all: the env's, and the controllers' and residual layer's above it.
 
 The rule: **numbers are real numbers** -- Python ``int``/``float`` or NumPy integer and
 floating scalars (and arrays of those dtypes where several values are taken); ``bool``,

@@ -11,7 +11,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from agents import AgentObservation, ResidualPolicy, ResidualWrapper
+from agents import AgentObservation, ResidualPolicy, ResidualVecEnv, ResidualWrapper
 from agents.envs import SeedCycle, condition_kwargs
 from agents.hyperparams import ALGORITHMS, ZooHyperparams, load_hyperparams
 from agents.observation import AGENT_OBSERVATION_LAYOUT, OBSERVATION_CLIP
@@ -121,6 +121,14 @@ def test_bad_parameters_and_actions_raise() -> None:
         ResidualWrapper(env, "fs", action_repeat=2.5)
     with pytest.raises(ValueError, match="base"):
         ResidualWrapper(env, object())
+    for scale in ("15", True, 1e300, np.nan):  # (the env's rule: real numbers, each in its range)
+        with pytest.raises(ValueError, match=r"scale must be .* in \(0, 120\] V"):
+            ResidualWrapper(env, "fs", scale=scale)
+    with pytest.raises(ValueError, match=r"unknown controller argument\(s\) \['bogus'\]"):
+        ResidualWrapper(env, "fs", base_kwargs={"bogus": 1})
+    for seed in ("1", 1.5, -1, True):
+        with pytest.raises(ValueError, match="seed must be an integer >= 0"):
+            ResidualVecEnv(2, "fs", seed=seed)
     wrapped = ResidualWrapper(env, "fs")
     with pytest.raises(RuntimeError, match="reset"):
         wrapped.step(np.zeros(6))

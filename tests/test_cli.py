@@ -42,6 +42,13 @@ def _error_line(capsys, argv: list[str], command: str) -> str:
         (["train", "--set", "learning_rate"], "train", "KEY=VALUE"),
         (["train", "--set", "gamma=[1"], "train", "gamma"),
         (["train", "--hyperparams", "missing.yml"], "train", "missing.yml"),
+        (["train", "--set", "learning_rate=abc"], "train", "learning_rate"),
+        (["train", "--set", "gamma=2"], "train", "gamma"),
+        (["train", "--set", "batch_size=-1"], "train", "batch_size"),
+        (["evaluate", "--policy", "fs", "--episodes", "1000000000"], "evaluate", "--episodes"),
+        (["compare", "--set", "bogus:lr=1", "--quick"], "compare", "bogus"),
+        (["compare", "--set", "sac:gamma=3", "--quick"], "compare", "gamma"),
+        (["compare", "--set", "lr=1", "--quick"], "compare", "lr"),
         (["evaluate", "--policy", "fs", "--episodes", "0"], "evaluate", "--episodes"),
         (["evaluate", "--policy", "pid"], "evaluate", "policy"),
         (["bench", "--num-envs", "0"], "bench", "--num-envs"),
@@ -51,9 +58,7 @@ def _error_line(capsys, argv: list[str], command: str) -> str:
 )
 def test_user_errors_are_one_line_with_status_2_and_write_nothing(tmp_path, capsys, argv, command, named) -> None:
     out = tmp_path / "run"
-    if command == "train":
-        argv = argv + ["--out", str(out)]
-    elif command == "robustness":
+    if command in ("train", "robustness", "compare"):
         argv = argv + ["--out", str(out)]
     err = _error_line(capsys, argv, command)
     assert named in err
@@ -104,11 +109,20 @@ def test_train_refuses_a_non_empty_out_and_overwrite_replaces_the_whole_run(tmp_
     assert (out / "notes.txt").read_text() == "mine"  # (not one of train's outputs: kept)
 
 
-def test_a_hyperparameter_value_refused_by_sb3_leaves_no_run_directory(tmp_path, capsys) -> None:
+@pytest.mark.parametrize("setting", ["policy_kwargs=5", "policy_kwargs={net_arch: [-4]}"])
+def test_a_hyperparameter_value_refused_by_sb3_or_torch_leaves_no_run_directory(tmp_path, capsys, setting) -> None:
     out = tmp_path / "run"
-    err = _error_line(capsys, ["train", "--out", str(out), "--timesteps", "20", *SAC_FAST, "--set", "policy_kwargs=5"],
-                      "train")  # fmt: skip
+    err = _error_line(capsys, ["train", "--out", str(out), "--timesteps", "20", *SAC_FAST, "--set", setting], "train")
     assert "SAC" in err
+    assert not out.exists()
+
+
+def test_a_hyperparameter_file_that_is_not_yaml_is_one_line(tmp_path, capsys) -> None:
+    bad = tmp_path / "bad.yml"
+    bad.write_text("a: [1,\n")
+    out = tmp_path / "run"
+    err = _error_line(capsys, ["train", "--out", str(out), "--hyperparams", str(bad)], "train")
+    assert "bad.yml" in err and "YAML" in err
     assert not out.exists()
 
 

@@ -265,11 +265,23 @@ def test_controllers_validate_their_parameters():
         ({"sigma": -1.0}, "sigma"),
         ({"n_terms": 0}, "n_terms"),
         ({"mapping": "pinv"}, "mapping"),
+        ({"kp": "8000"}, "kp must be a real number"),  # (the env's rule: real numbers, no strings or bools)
+        ({"kp": True}, "kp must be a real number"),
+        ({"kp": 1e300}, r"kp must be a real number in \(0, 1e\+12\]"),
+        ({"kd": np.inf}, "kd"),
+        ({"gamma": 1e-300}, r"gamma must be a real number in \[1e-12, 1e\+12\]"),
+        ({"sigma": 1e10}, r"sigma must be a real number in \[0, 0.01\]"),  # (decay 1 - dt sigma / gamma below 0)
+        ({"n_terms": True}, "n_terms must be an integer"),
+        ({"feedforward": "no"}, "feedforward must be True or False"),
+        ({"corrective": 0}, "corrective must be True or False"),
     ):
         with pytest.raises(ValueError, match=message):
             FourierSeriesImpedanceController(env, **kwargs)
-    with pytest.raises(ValueError, match="damping"):
-        VoltageImpedanceController(env, damping=0.0)
+    for kwargs in ({"damping": 0.0}, {"damping": "1"}, {"stiffness": -1.0}, {"stiffness": [1.0] * 5}):
+        with pytest.raises(ValueError, match="damping|stiffness"):
+            VoltageImpedanceController(env, **kwargs)
+    with pytest.raises(ValueError, match=r"unknown controller argument\(s\) \['bogus'\]"):
+        make_controller("fs", env, bogus=1)
     controller = FourierSeriesImpedanceController(env)
     with pytest.raises(ValueError, match="observation"):
         controller.predict(np.zeros(10))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import fields
 from pathlib import Path
 
@@ -364,3 +365,54 @@ def test_a_non_finite_plant_state_in_the_batch_keeps_the_last_finite_observation
     assert np.isfinite(obs2).all() and np.isfinite(reward).all()
     assert venv.simulator.reason_texts(np.array([TERMINATION_NONFINITE, 0]))[0].startswith("non-finite state")
     assert OBS_INDEX["q"].start == 1
+
+
+#: motors within their documented ranges that a full-voltage step drives to overflow in a few periods
+_DIVERGING = dict(
+    motor={"v_max": 1000, "R": 1e-4, "L": 1e-7, "Km": 100, "Kb": 100, "Jm": 1e-10, "Bm": 0, "r": 1},
+    max_joint_velocity=1000, max_penetration=1, track_energy=True,
+)  # fmt: skip
+
+
+def _diverge(step, action):
+    for _ in range(20):
+        obs, reward, terminated, _, info = step(action)
+        if np.any(terminated):
+            return obs, reward, info
+    raise AssertionError("the plant did not diverge")
+
+
+def test_a_real_divergence_reports_finite_values_and_the_next_episode_is_clean() -> None:
+    """A plant that overflows: finite observation, reward, ``f_ext_mean`` and energy account; then a clean reset.
+
+    (The integrator's work vector kept the diverged period's NaN in slots that the next
+    period multiplies by zero: every later episode ended at its first step.)
+    """
+    env = gym.make("PumaImpedance-v0", **_DIVERGING)
+    fresh = gym.make("PumaImpedance-v0", **_DIVERGING)
+    env.reset(seed=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        obs, reward, info = _diverge(env.step, np.full(6, 1000.0))
+    assert info["termination_reason"].startswith("non-finite state")
+    assert np.isfinite(obs).all() and np.isfinite(reward) and np.isfinite(info["f_ext_mean"])
+    assert all(np.isfinite(v) for v in info["energy"].values())
+    for e in (env, fresh):
+        e.reset(seed=1)
+    for k in range(10):  # (this plant is stiff enough to leave its speed bound at zero volts too, later)
+        a, b = env.step(np.zeros(6)), fresh.step(np.zeros(6))
+        assert not a[2] and not b[2]
+        np.testing.assert_array_equal(a[0], b[0])
+    venv = PumaImpedanceVectorEnv(2, **_DIVERGING)
+    venv.reset(seed=0)
+    obs, reward, info = _diverge(venv.step, np.full((2, 6), 1000.0))
+    assert np.isfinite(obs).all() and np.isfinite(reward).all() and np.isfinite(info["f_ext_mean"]).all()
+    assert np.isfinite(info["energy"]["residual"]).all()
+
+
+def test_an_unknown_keyword_is_a_value_error_naming_it() -> None:
+    """``gym.make(..., bogus=1)`` is refused like every other bad argument (not Python's ``TypeError``)."""
+    with pytest.raises(ValueError, match=r"unknown env argument\(s\) \['bogus'\]; allowed: .*render_mode"):
+        gym.make("PumaImpedance-v0", bogus=1)
+    with pytest.raises(ValueError, match=r"unknown env argument\(s\) \['bogus'\]"):
+        PumaImpedanceVectorEnv(2, bogus=1)

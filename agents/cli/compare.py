@@ -8,7 +8,7 @@ from typing import Any
 
 from agents.compare import DEFAULT, GRID_ALGOS, GRID_BASES, PARTIAL, QUICK, VARIANTS, CompareConfig
 from agents.envs import CONDITIONS, HELD_OUT_CONDITIONS, TRAINING_CONDITIONS
-from controllers.experiments.options import positive_int
+from controllers.experiments.options import episode_count, positive_int
 
 from ._common import parse_overrides, parse_seeds
 
@@ -87,7 +87,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--algos", type=_names_of(GRID_ALGOS, "--algos"), default=None,
                    help=f"algorithms, comma-separated {_both('algos', _names)}")
     p.add_argument("--bases", type=_names_of(GRID_BASES, "--bases"), default=None,
-                   help=f"bases trained on, comma-separated, none: pure RL {_both('bases', _names)}")
+                   help=f"bases trained on, comma-separated, none: pure RL; empty: the smooth variant only "
+                        f"{_both('bases', _names)}")
     p.add_argument("--trainings", type=_names_of(TRAINING_CONDITIONS, "--trainings"), default=None,
                    help=f"training conditions {_both('trainings', _names)}")
     p.add_argument("--smooth-bases", type=_names_of(GRID_BASES, "--smooth-bases"), default=None,
@@ -97,7 +98,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help=f"agent steps per run, N or ALGO=N,... {_both('timesteps', _per_algo)}")
     p.add_argument("--eval-freq", type=_algo_numbers, default=None,
                    help=f"agent steps between learning-curve points, N or ALGO=N,... {_both('eval_freq', _per_algo)}")
-    p.add_argument("--episodes", type=positive_int, default=None,
+    p.add_argument("--episodes", type=episode_count, default=None,
                    help=f"evaluation episodes of the randomized condition {_both('episodes')}")
     p.add_argument("--n-envs", type=positive_int, default=None, help=f"batched training envs {_both('n_envs')}")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="[ALGO:]KEY=VALUE",
@@ -114,16 +115,17 @@ def run(args: argparse.Namespace) -> int:
 
     preset = {k: (dict(v) if isinstance(v, dict) else v) for k, v in (QUICK if args.quick else DEFAULT).items()}
     overrides = {algo: dict(values) for algo, values in preset.pop("overrides").items()}
-    for item in args.overrides:
-        head, sep, rest = item.partition(":")
-        algos = [head] if sep and head in GRID_ALGOS and "=" not in head else list(GRID_ALGOS)
-        setting = rest if algos == [head] else item
-        for algo in algos:
-            overrides.setdefault(algo, {}).update(parse_overrides([setting]))
     for key in ("algos", "bases", "trainings", "smooth_bases", "seeds", "timesteps", "eval_freq", "episodes", "n_envs"):
         value = getattr(args, key)
         if value is not None:
             preset[key] = value
+    for item in args.overrides:  # ALGO:KEY=VALUE for one algorithm, KEY=VALUE for every algorithm of the study
+        head, sep, rest = item.partition(":")
+        one = bool(sep) and "=" not in head
+        if one and head not in GRID_ALGOS:
+            raise ValueError(f"--set {item}: {head!r} is not an algorithm ({', '.join(GRID_ALGOS)})")
+        for algo in [head] if one else list(preset["algos"]):
+            overrides.setdefault(algo, {}).update(parse_overrides([rest if one else item]))
     config = CompareConfig(
         out=args.out, overrides=overrides, executor=args.executor, address=args.address, num_cpus=args.num_cpus, **preset
     )

@@ -9,7 +9,7 @@ from agents.envs import CONDITION_SPECS, CONDITIONS, HELD_OUT_SEED
 from agents.hyperparams import ALGORITHMS
 from agents.residual import BASE_NAMES
 from controllers import CONTROLLERS
-from controllers.experiments.options import CommandError, nonnegative_int, positive_int
+from controllers.experiments.options import CommandError, episode_count, nonnegative_int
 
 
 def _conditions(text: str) -> tuple[str, ...]:
@@ -36,7 +36,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--algo", choices=ALGORITHMS, default=None,
                    help="algorithm of a model without run.json (e.g. trained by rl_zoo3), whose record is then the "
                    "residual wrapper's defaults (--base replaces its base)")
-    p.add_argument("--episodes", type=positive_int, default=10, help="episodes per condition (default: %(default)s)")
+    p.add_argument("--episodes", type=episode_count, default=10, help="episodes per condition (default: %(default)s)")
     p.add_argument("--seed", type=nonnegative_int, default=0, help="held-out seed offset SEED (default: %(default)s)")
     p.add_argument("--conditions", type=_conditions, default=None,
                    help=f"conditions, comma-separated (default: {CONDITIONS[0]}; known: {', '.join(CONDITIONS)})")

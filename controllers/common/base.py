@@ -14,7 +14,11 @@ from puma_impedance_env import EnvConfig, config_of
 from puma_impedance_env.core import OBS_INDEX, OBS_SIZE
 from puma_impedance_env.evaluation import Policy
 
-__all__ = ["ImpedancePolicy", "Policy"]
+__all__ = ["ImpedancePolicy", "Policy", "MAX_GAIN"]
+
+#: the largest gain a controller takes (1e8 times the paper's Kp = 8000): beyond it the law's
+#: products (gains squared in the Lyapunov solution (34), say) leave the float range
+MAX_GAIN = 1e12
 
 _TIME = OBS_INDEX["time"].start
 _SINGLE_SHAPE = (OBS_SIZE,)

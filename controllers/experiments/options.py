@@ -22,6 +22,8 @@ __all__ = [
     "CommandError",
     "OneLineParser",
     "positive_int",
+    "episode_count",
+    "MAX_EPISODES",
     "nonnegative_int",
     "positive_float",
     "nonnegative_float",
@@ -53,6 +55,18 @@ def positive_int(text: str) -> int:
     value = _integer(text)
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
+    return value
+
+
+#: the most episodes a command runs per condition (a million 4 s episodes take days here; more is a typo)
+MAX_EPISODES = 1_000_000
+
+
+def episode_count(text: str) -> int:
+    """A number of episodes: an integer in [1, :data:`MAX_EPISODES`] (argparse type)."""
+    value = _integer(text)
+    if not 1 <= value <= MAX_EPISODES:
+        raise argparse.ArgumentTypeError(f"must be an integer in [1, {MAX_EPISODES:,}], got {text!r}")
     return value
 
 

@@ -57,7 +57,7 @@ from puma_impedance_env.reporting import (
 
 from ..registry import CONTROLLERS, make_controller
 from .jobs import EXECUTORS, run_jobs
-from .options import nonnegative_int, positive_float, positive_int, write_outputs
+from .options import episode_count, nonnegative_int, positive_float, positive_int, write_outputs
 
 __all__ = [
     "STUDY",
@@ -544,7 +544,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         description=__doc__.split("\n\n")[1].replace("\n", " "),
     )
     p.add_argument("--out", default="docs/robustness", help="output directory (default: %(default)s)")
-    p.add_argument("--episodes", type=positive_int, default=DEFAULT_EPISODES,
+    p.add_argument("--episodes", type=episode_count, default=DEFAULT_EPISODES,
                    help="episodes (plants) per controller and noise setting (default: %(default)s)")  # fmt: skip
     p.add_argument("--seed", type=nonnegative_int, default=DEFAULT_SEED, help="first reset seed (default: %(default)s)")
     p.add_argument("--noise", choices=NOISE_SETTINGS, default="both", help="sensor noise setting(s) (default: %(default)s)")
