@@ -522,7 +522,10 @@ def _parameter_plots(path: Path, grouped: dict) -> None:
         if key == "wall_stiffness":
             ax.set_xscale("log")
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=8, markerscale=3)
+    if names:
+        axes[0].legend(fontsize=8, markerscale=3)
+    else:  # (a study run with the noise on only)
+        axes[0].text(0.5, 0.5, "no noise-off episodes in this study", ha="center", transform=axes[0].transAxes)
     fig.suptitle("What drives the error (noise off): RMS tracking error (xr for FS, x_t for FS with feedforward and the "
                  "voltage law) against the randomized parameters", fontsize=10)  # fmt: skip
     fig.tight_layout()
