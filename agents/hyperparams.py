@@ -123,15 +123,68 @@ HYPERPARAMETER_CHECKS: dict[str, Callable[[str, Any], Any]] = {
 }
 
 
-def check_hyperparameters(kwargs: dict[str, Any]) -> dict[str, Any]:
-    """``kwargs`` with ``learning_rate``/``clip_range`` as schedules and every key of :data:`HYPERPARAMETER_CHECKS` checked.
+def _flag(name: str, value: Any) -> bool:
+    if not isinstance(value, bool):
+        raise ValueError(f"hyperparameter {name} must be true or false, got {value!r}")
+    return value
 
-    :raises ValueError: naming the hyperparameter and its allowed range.
+
+def _train_freq(name: str, value: Any) -> Any:
+    """An integer >= 1 (steps), or ``[n, "step"]`` / ``[n, "episode"]``."""
+    if isinstance(value, (list, tuple)) and len(value) == 2 and value[1] in ("step", "episode"):
+        return (_number(1, 10**7, integer=True)(name, value[0]), value[1])
+    try:
+        return _number(1, 10**7, integer=True)(name, value)
+    except ValueError:
+        raise ValueError(f"hyperparameter {name} must be an integer in [1, 1e7] or [n, 'step' | 'episode'], got {value!r}") from None
+
+
+def _entropy_coefficient(name: str, value: Any) -> Any:
+    """A number >= 0, ``"auto"`` or ``"auto_<initial value > 0>"`` (SAC's learned coefficient)."""
+    if isinstance(value, str) and (value == "auto" or value.startswith("auto_")):
+        if value != "auto":
+            _schedule(value[5:], name)  # (a positive number)
+        return value
+    try:
+        return _number(0.0, 1e6)(name, value)
+    except ValueError:
+        raise ValueError(f"hyperparameter {name} must be a number in [0, 1e6], 'auto' or 'auto_<positive number>', got {value!r}") from None
+
+
+def _optional(check: Callable[[str, Any], Any]) -> Callable[[str, Any], Any]:
+    return lambda name, value: None if value is None else check(name, value)
+
+
+#: the flags, counts and choices of SAC, TD3 and PPO that SB3 takes without checking, or checks only while training
+HYPERPARAMETER_CHECKS.update({
+    "use_sde": _flag,
+    "use_sde_at_warmup": _flag,
+    "optimize_memory_usage": _flag,
+    "normalize_advantage": _flag,
+    "sde_sample_freq": _number(-1, 10**7, integer=True),
+    "stats_window_size": _number(1, 10**7, integer=True),
+    "target_update_interval": _number(1, 10**7, integer=True),
+    "train_freq": _train_freq,
+    "ent_coef": _entropy_coefficient,
+    "target_kl": _optional(_number(0.0, 1e6, low_open=True)),
+    "clip_range_vf": _optional(lambda name, value: _schedule(value, name)),
+})  # fmt: skip
+
+
+def check_hyperparameters(kwargs: dict[str, Any]) -> dict[str, Any]:
+    """``kwargs`` checked and parsed: ``learning_rate``/``clip_range`` as schedules, ``policy_kwargs`` from
+    the RL Zoo's ``dict(...)`` text, every key of :data:`HYPERPARAMETER_CHECKS` in its range.
+
+    :raises ValueError: naming the hyperparameter and its allowed values.
     """
     out = dict(kwargs)
     for key in ("learning_rate", "clip_range"):
         if key in out:
             out[key] = _schedule(out[key], key)
+    if isinstance(out.get("policy_kwargs"), str):
+        out["policy_kwargs"] = _literal_call(out["policy_kwargs"], "policy_kwargs")
+    if "policy_kwargs" in out and not isinstance(out["policy_kwargs"], dict):
+        raise ValueError(f"hyperparameter policy_kwargs must be a mapping or dict(...), got {out['policy_kwargs']!r}")
     for key, check in HYPERPARAMETER_CHECKS.items():
         if key in out:
             out[key] = check(key, out[key])
@@ -184,8 +237,6 @@ class ZooHyperparams:
         wrapper_kwargs = cls._wrapper_kwargs(params.pop("env_wrapper", None))
         monitor = params.pop("monitor_kwargs", {})
         monitor_kwargs = _literal_call(monitor, "monitor_kwargs") if isinstance(monitor, str) else dict(monitor)
-        if "policy_kwargs" in params and isinstance(params["policy_kwargs"], str):
-            params["policy_kwargs"] = _literal_call(params["policy_kwargs"], "policy_kwargs")
         params = check_hyperparameters(params)
         noise_type = params.pop("noise_type", None)
         noise_std = params.pop("noise_std", None)

@@ -23,6 +23,7 @@ at the last env step (zeros right after a reset).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, SupportsFloat
 
@@ -155,6 +156,8 @@ class ResidualRule:
     ) -> None:
         if isinstance(action_repeat, bool) or not isinstance(action_repeat, (int, np.integer)) or action_repeat < 1:
             raise ValueError(f"action_repeat must be an integer >= 1, got {action_repeat!r}")
+        if base_kwargs is not None and (not isinstance(base_kwargs, Mapping) or not all(isinstance(k, str) for k in base_kwargs)):
+            raise ValueError(f"base_kwargs must be a mapping of the base controller's argument names to values, got {base_kwargs!r}")
         self.config: EnvConfig = config_of(env)
         self.base_name = base if isinstance(base, str) or base is None else type(base).__name__
         self.base = make_base(self.config, base, **(base_kwargs or {}))
@@ -182,6 +185,11 @@ class ResidualRule:
         self.episode_steps = np.zeros(n, dtype=np.int64)
         self.steps = np.zeros(n, dtype=np.int64)
         """Env steps taken in the current agent step."""
+        self.arguments = {
+            "base": self.base_name, "base_kwargs": repr(sorted((base_kwargs or {}).items())),
+            "scale": self.scale.tolist(), "action_repeat": self.action_repeat, "num_envs": n,
+        }  # fmt: skip
+        """What a state of this rule belongs to (:meth:`get_state` carries it, :meth:`set_state` checks it)."""
 
     # --- episodes and agent steps -----------------------------------------------------------
     def begin(self, rows: np.ndarray | None = None) -> None:
@@ -286,24 +294,38 @@ class ResidualRule:
         state: dict[str, Any] = {k: np.array(v, copy=True) for k, v in arrays.items()}
         get_base = getattr(self.base, "get_state", None)
         state["base"] = get_base() if callable(get_base) else None
+        state["arguments"] = dict(self.arguments)
         return state
+
+    def check_state(self, state: Any) -> None:
+        """Refuse a state that :meth:`set_state` cannot continue from exactly (changing nothing).
+
+        :raises ValueError: for a state of a rule with other arguments (base, its arguments,
+            scale, action repeat, number of envs) or another layout.
+        """
+        mine = self.get_state()
+        if not isinstance(state, dict) or set(state) != set(mine):
+            raise ValueError("set_state: not a state of the residual rule (from get_state())")
+        theirs = state["arguments"]
+        if theirs != self.arguments:
+            differ = sorted(k for k in self.arguments if not isinstance(theirs, dict) or theirs.get(k) != self.arguments[k])
+            raise ValueError(
+                f"set_state: the snapshot comes from a residual layer made with other arguments ({', '.join(differ)}: "
+                f"{ {k: theirs.get(k) for k in differ} if isinstance(theirs, dict) else theirs} against "
+                f"{ {k: self.arguments[k] for k in differ} }); make it with the same arguments"
+            )
+        for key, value in mine.items():
+            if key not in ("base", "arguments") and np.shape(state[key]) != np.shape(value):
+                raise ValueError(f"set_state: the rule's {key} has shape {np.shape(state[key])}, this rule's {np.shape(value)}")
 
     def set_state(self, state: dict[str, Any]) -> None:
         """Continue from :meth:`get_state` (of this rule or of one made with the same arguments and N).
 
         A base object without ``get_state``/``set_state`` is taken as stateless (an SB3 model, say).
 
-        :raises ValueError: for a state of another size or layout.
+        :raises ValueError: see :meth:`check_state`.
         """
-        mine = self.get_state()
-        if not isinstance(state, dict) or set(state) != set(mine):
-            raise ValueError("ResidualRule.set_state: not a state from ResidualRule.get_state()")
-        for key, value in mine.items():
-            if key != "base" and np.shape(state[key]) != np.shape(value):
-                raise ValueError(
-                    f"ResidualRule.set_state: {key} has shape {np.shape(state[key])}, this rule's {np.shape(value)} "
-                    f"(a state of a rule over another number of envs)"
-                )
+        self.check_state(state)
         targets = {"action": self.action, "applied": self.applied, "saturated": self.saturated, "starts": self.starts,
                    "position_error_sum": self.position_error_sum, "episode_steps": self.episode_steps,
                    "steps": self.steps, **{f"sum:{k}": v for k, v in self.sums.items()},
@@ -311,9 +333,7 @@ class ResidualRule:
         for key, target in targets.items():
             target[...] = state[key]
         set_base = getattr(self.base, "set_state", None)
-        if state["base"] is not None:
-            if not callable(set_base):
-                raise ValueError("ResidualRule.set_state: the state holds a base state, this rule's base takes none")
+        if state["base"] is not None and callable(set_base):
             set_base(state["base"])
 
 
@@ -410,6 +430,7 @@ class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             raise ValueError(
                 f"ResidualWrapper.set_state takes a ResidualState of one env (from get_state()), got {type(state).__name__}"
             )
+        self.rule.check_state(state.rule)  # (before anything changes)
         pe.set_state(self.env, state.env)
         self.rule.set_state(state.rule)
         self._obs = np.array(state.observation, copy=True)[None]

@@ -221,6 +221,7 @@ class ResidualVecEnv(BatchedVecEnvBase):
                 f"ResidualVecEnv.set_state takes a ResidualState of {self.num_envs} envs (from get_state()), "
                 f"got {type(state).__name__}"
             )
+        self.rule.check_state(state.rule)  # (before anything changes)
         self.venv.set_state(state.env)
         self.rule.set_state(state.rule)
         self._obs = np.array(state.observation, copy=True)

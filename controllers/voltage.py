@@ -35,7 +35,7 @@ class VoltageImpedanceController(ImpedancePolicy):
 
     :param env: the env in any form, or its ``EnvConfig`` (nominal motor parameters and control
         period); see :class:`~controllers.common.base.ImpedancePolicy`.
-    :param damping: ``B_R`` (N s/m), scalar or (6,), each in (0, 1e12]. Paper: 100.
+    :param damping: ``B_R`` (N s/m), scalar or (6,), each in [1e-6, 1e12]. Paper: 100.
     :param stiffness: ``K_R`` (N/m), scalar or (6,), each in [0, 1e12]. Paper: 1500.
     :param motor: the controller's nominal motor model (default ``env.unwrapped.motor``).
     :param links: the controller's nominal DH model.
@@ -51,7 +51,8 @@ class VoltageImpedanceController(ImpedancePolicy):
     ) -> None:
         super().__init__(env)
         self.parameters = dict(damping=damping, stiffness=stiffness, motor=motor, links=tuple(links))
-        self.damping = real_array(damping, "damping (B_R)", 6, positive=True, maximum=MAX_GAIN).copy()
+        # (B_R divides the force and K_R in the rate (9): below 1e-6 N s/m the command leaves the float range)
+        self.damping = real_array(damping, "damping (B_R)", 6, minimum=1e-6, maximum=MAX_GAIN).copy()
         self.stiffness = real_array(stiffness, "stiffness (K_R)", 6, minimum=0.0, maximum=MAX_GAIN).copy()
         if motor is None:
             self.motor = self.config.motor

@@ -344,12 +344,24 @@ class PumaImpedanceEnv(ConfigParameters, gym.Env[np.ndarray, np.ndarray]):
 
 # --- snapshots through Gymnasium's wrappers --------------------------------------------------------
 def _snapshot_layer(env: gym.Env) -> gym.Wrapper | None:
-    """The outermost wrapper of ``env`` with a snapshot of its own (``get_state``/``set_state`` on its class)."""
+    """The outermost wrapper of ``env`` with a snapshot of its own (``get_state``/``set_state`` on its class).
+
+    :raises ValueError: if a ``TimeLimit`` wraps it (its count of the wrapper's steps is not in that snapshot).
+    """
+    from gymnasium.wrappers import TimeLimit
+
     layer: Any = env
+    outer = []
     while isinstance(layer, gym.Wrapper):
         kind = type(layer)
         if callable(getattr(kind, "get_state", None)) and callable(getattr(kind, "set_state", None)):
+            if any(isinstance(w, TimeLimit) for w in outer):
+                raise ValueError(
+                    f"snapshots: a TimeLimit wraps the {kind.__name__}, and its count of steps is not in the "
+                    f"{kind.__name__}'s snapshot; limit the episode inside it (gym.make's max_episode_steps)"
+                )
             return layer
+        outer.append(layer)
         layer = layer.env
     return None
 

@@ -555,6 +555,12 @@ class PumaImpedanceVectorEnv(ConfigParameters, VectorEnv):
             raise ValueError(f"set_state: the snapshot holds {len(state.envs)} sub-envs, this env {self.num_envs}")
         for i, sub in enumerate(state.envs):
             sub.check(self.config)
+        if self.autoreset_mode == AutoresetMode.SAME_STEP and np.any(state.autoreset):
+            raise ValueError(
+                f"set_state(state): sub-env(s) {np.flatnonzero(state.autoreset).tolist()} of the snapshot ended their "
+                "episode, and with autoreset_mode=SAME_STEP a sub-env never stands at an ended episode; "
+                "take the snapshot from an env with the same autoreset mode"
+            )
         for i, sub in enumerate(state.envs):
             self.simulator.set_state(i, sub)
         for renderer in self._renderers.values():

@@ -129,6 +129,9 @@ def test_bad_parameters_and_actions_raise() -> None:
     for seed in ("1", 1.5, -1, True):
         with pytest.raises(ValueError, match="seed must be an integer >= 0"):
             ResidualVecEnv(2, "fs", seed=seed)
+    for kwargs in ([1], "kp=1", {1: 2}):
+        with pytest.raises(ValueError, match="base_kwargs must be a mapping"):
+            ResidualWrapper(env, "fs", base_kwargs=kwargs)
     wrapped = ResidualWrapper(env, "fs")
     with pytest.raises(RuntimeError, match="reset"):
         wrapped.step(np.zeros(6))
@@ -340,6 +343,22 @@ def test_shipped_hyperparameter_files(algo: str) -> None:
     assert isinstance(hp.algo_kwargs["policy_kwargs"], dict)
     if algo == "td3":
         assert hp.algo_kwargs["action_noise"] is not None
+
+
+def test_hyperparameter_values_are_checked_and_parsed() -> None:
+    """The values SB3 takes unchecked (or checks only mid-training) are refused by name; the Zoo's text forms parse."""
+    from agents.hyperparams import check_hyperparameters
+
+    for key, value in (("gamma", 2), ("batch_size", -1), ("train_freq", 0), ("train_freq", [2, "week"]),
+                       ("use_sde", "maybe"), ("sde_sample_freq", "abc"), ("stats_window_size", 0),
+                       ("ent_coef", -1), ("ent_coef", "auto_-1"), ("learning_rate", "abc"), ("learning_rate", "lin_-1"),
+                       ("target_kl", 0), ("policy_kwargs", 5)):  # fmt: skip
+        with pytest.raises(ValueError, match=key):
+            check_hyperparameters({key: value})
+    parsed = check_hyperparameters({"policy_kwargs": "dict(net_arch=[32, 32])", "learning_rate": "lin_1e-3",
+                                    "train_freq": [1, "episode"], "ent_coef": "auto_0.1", "target_kl": None})  # fmt: skip
+    assert parsed["policy_kwargs"] == {"net_arch": [32, 32]} and parsed["train_freq"] == (1, "episode")
+    assert parsed["learning_rate"](0.5) == pytest.approx(5e-4) and parsed["ent_coef"] == "auto_0.1"
 
 
 def test_hyperparameter_errors() -> None:

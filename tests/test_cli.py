@@ -45,6 +45,9 @@ def _error_line(capsys, argv: list[str], command: str) -> str:
         (["train", "--set", "learning_rate=abc"], "train", "learning_rate"),
         (["train", "--set", "gamma=2"], "train", "gamma"),
         (["train", "--set", "batch_size=-1"], "train", "batch_size"),
+        (["train", "--set", "train_freq=0"], "train", "train_freq"),
+        (["train", "--set", "use_sde=maybe"], "train", "use_sde"),
+        (["compare", "--set", "sac:train_freq=0", "--quick"], "compare", "train_freq"),
         (["evaluate", "--policy", "fs", "--episodes", "1000000000"], "evaluate", "--episodes"),
         (["compare", "--set", "bogus:lr=1", "--quick"], "compare", "bogus"),
         (["compare", "--set", "sac:gamma=3", "--quick"], "compare", "gamma"),
@@ -109,11 +112,11 @@ def test_train_refuses_a_non_empty_out_and_overwrite_replaces_the_whole_run(tmp_
     assert (out / "notes.txt").read_text() == "mine"  # (not one of train's outputs: kept)
 
 
-@pytest.mark.parametrize("setting", ["policy_kwargs=5", "policy_kwargs={net_arch: [-4]}"])
-def test_a_hyperparameter_value_refused_by_sb3_or_torch_leaves_no_run_directory(tmp_path, capsys, setting) -> None:
+@pytest.mark.parametrize("setting, named", [("policy_kwargs=5", "policy_kwargs"), ("policy_kwargs={net_arch: [-4]}", "SAC")])
+def test_a_hyperparameter_value_refused_by_sb3_or_torch_leaves_no_run_directory(tmp_path, capsys, setting, named) -> None:
     out = tmp_path / "run"
     err = _error_line(capsys, ["train", "--out", str(out), "--timesteps", "20", *SAC_FAST, "--set", setting], "train")
-    assert "SAC" in err
+    assert named in err
     assert not out.exists()
 
 

@@ -277,7 +277,10 @@ def test_controllers_validate_their_parameters():
     ):
         with pytest.raises(ValueError, match=message):
             FourierSeriesImpedanceController(env, **kwargs)
-    for kwargs in ({"damping": 0.0}, {"damping": "1"}, {"stiffness": -1.0}, {"stiffness": [1.0] * 5}):
+    for q in ("abc", [[1, 0], [0, np.inf]], [[1, 0], [0]], [[1, 2], [3, 4]], [[True, False], [False, True]]):
+        with pytest.raises(ValueError, match="lyapunov_q must be a symmetric positive definite"):
+            FourierSeriesImpedanceController(env, lyapunov_q=q)
+    for kwargs in ({"damping": 0.0}, {"damping": 1e-300}, {"damping": "1"}, {"stiffness": -1.0}, {"stiffness": [1.0] * 5}):
         with pytest.raises(ValueError, match="damping|stiffness"):
             VoltageImpedanceController(env, **kwargs)
     with pytest.raises(ValueError, match=r"unknown controller argument\(s\) \['bogus'\]"):

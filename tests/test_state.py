@@ -311,3 +311,41 @@ def test_residual_wrapper_and_vec_env_snapshots_continue(route: str) -> None:
             np.testing.assert_array_equal(u, v)
     with pytest.raises(ValueError, match="2 envs"):
         other.set_state(ResidualState(state.env, state.rule, state.observation[:1]))
+
+
+def test_residual_snapshots_refuse_other_arguments_and_outer_time_limits() -> None:
+    """A residual snapshot goes only into a layer made with the same arguments (nothing changed when refused)."""
+    from gymnasium.wrappers import TimeLimit
+
+    from agents import ResidualWrapper
+
+    wrapper = ResidualWrapper(gym.make(ENV_ID, **NOISY), "fs", action_repeat=5)
+    wrapper.reset(seed=1)
+    for a in _actions(5, (6,)) / 25.0:
+        wrapper.step(a)
+    snapshot = wrapper.get_state()
+    for kwargs, named in ((dict(base="fs", scale=5.0), "scale"), (dict(base="fs", action_repeat=4), "action_repeat"),
+                          (dict(base="fs_ff"), "base"), (dict(base="voltage"), "base"),
+                          (dict(base="fs", base_kwargs={"kp": 1234.0}), "base_kwargs")):  # fmt: skip
+        kwargs.setdefault("action_repeat", 5)
+        other = ResidualWrapper(gym.make(ENV_ID, **NOISY), **kwargs)
+        other.reset(seed=7)
+        before = other.unwrapped.get_state()
+        with pytest.raises(ValueError, match=named):
+            other.set_state(snapshot)
+        np.testing.assert_array_equal(other.unwrapped.get_state().plant, before.plant)  # (the env untouched)
+    outer = TimeLimit(ResidualWrapper(gym.make(ENV_ID, max_episode_steps=None), "fs"), max_episode_steps=3)
+    outer.reset(seed=0)
+    with pytest.raises(ValueError, match="TimeLimit wraps the ResidualWrapper"):
+        pe.get_state(outer)
+
+
+def test_a_same_step_vector_env_refuses_a_whole_snapshot_with_ended_sub_envs() -> None:
+    venv = PumaImpedanceVectorEnv(2, max_episode_steps=5, **NOISY)
+    venv.reset(seed=0)
+    for _ in range(5):
+        venv.step(np.zeros((2, 6)))
+    same_step = PumaImpedanceVectorEnv(2, max_episode_steps=5, autoreset_mode="SameStep", **NOISY)
+    same_step.reset(seed=0)
+    with pytest.raises(ValueError, match=r"sub-env\(s\) \[0, 1\] .* ended"):
+        same_step.set_state(venv.get_state())

@@ -18,9 +18,19 @@ def lyapunov_solution(kp: float, kd: float, Q: np.ndarray | None = None) -> np.n
     :param Q: symmetric positive definite 2x2 (default identity).
     """
     A = np.array([[0.0, 1.0], [-kp, -kd]])
-    Q = np.eye(2) if Q is None else np.asarray(Q, dtype=float)
-    if Q.shape != (2, 2) or not np.allclose(Q, Q.T) or np.any(np.linalg.eigvalsh(Q) <= 0):
-        raise ValueError(f"lyapunov_q must be a symmetric positive definite 2x2 matrix, got {Q.tolist()}")
+    expected = "lyapunov_q must be a symmetric positive definite 2x2 matrix of finite real numbers, or None"
+    if Q is None:
+        Q = np.eye(2)
+    else:
+        try:
+            given = np.asarray(Q)
+        except (TypeError, ValueError):  # (ragged)
+            given = None
+        if given is None or given.dtype.kind not in "iuf" or given.shape != (2, 2) or not np.isfinite(given).all():
+            raise ValueError(f"{expected}; got {Q!r}")
+        Q = given.astype(float)
+    if not np.allclose(Q, Q.T) or np.any(np.linalg.eigvalsh(Q) <= 0):
+        raise ValueError(f"{expected}; got {Q.tolist()}")
     # SciPy solves A X + X A^H = Q; with A^T in place of A this is eq. (34).
     P = solve_continuous_lyapunov(A.T, -Q)
     return 0.5 * (P + P.T)
