@@ -93,7 +93,8 @@ class PumaImpedanceEnv(ConfigParameters, gym.Env[np.ndarray, np.ndarray]):
     ``position_error``, ``orientation_error``, ``termination_reason`` and ``f_ext_mean``: the
     wall's force averaged over the period (its impulse over ``dt``, N), which differs from the
     sampled ``f_ext`` when a stiff contact rings within the period (on a step that went
-    non-finite, whose last finite state is kept, it is the wall force at that state).
+    non-finite, whose last finite state is kept, it is the wall force at that state).  ``info``
+    after a reset holds ``plant_parameters``, the episode's plant as a dict (randomized or nominal).
 
     ## Rewards
 
