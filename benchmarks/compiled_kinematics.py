@@ -108,7 +108,7 @@ _COMPILED: dict[str, Callable[..., None]] = {}
 
 
 def compiled() -> dict[str, Callable[..., None]]:
-    """The two kernels compiled by Numba (once; cached on disk), by name.
+    """The two kernels compiled by Numba (once per process), by name.
 
     :raises SystemExit: without Numba.
     """
@@ -118,7 +118,7 @@ def compiled() -> dict[str, Callable[..., None]]:
         except ImportError as exc:
             raise SystemExit(f"this benchmark needs Numba (pip install numba): {exc}") from exc
         for kernel in (forward_kernel, pose_and_rate_kernel):
-            _COMPILED[kernel.__name__] = numba.njit(cache=True, nogil=True)(kernel)
+            _COMPILED[kernel.__name__] = numba.njit(nogil=True)(kernel)
     return _COMPILED
 
 

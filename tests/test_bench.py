@@ -64,13 +64,14 @@ def test_bench_quick_writes_the_json_and_the_plot(tmp_path, capsys):
     assert "target at N = 256, measured at 4" in printed
 
 
-def test_the_numba_kinematics_of_the_compiled_benchmark_equal_the_librarys():
+def test_the_numba_kinematics_of_the_compiled_benchmark_equal_the_librarys(monkeypatch):
     """``benchmarks/compiled_kinematics.py`` times its own kernels: they must compute the same laws (rounding apart).
 
     Its loops use plain 3 x 4 placements, not the library's swapped columns and complex
     rotation, so this is also an independent check of the batched kinematics and pose rate.
     """
     import importlib.util
+    import sys
     from pathlib import Path
 
     import pytest
@@ -79,6 +80,7 @@ def test_the_numba_kinematics_of_the_compiled_benchmark_equal_the_librarys():
     path = Path(__file__).resolve().parents[1] / "benchmarks" / "compiled_kinematics.py"
     spec = importlib.util.spec_from_file_location("compiled_kinematics", path)
     module = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, spec.name, module)  # (Numba's cache finds the kernels' module there)
     spec.loader.exec_module(module)
     for n in (1, 7):
         assert module._Laws(n).difference() < 1e-12
