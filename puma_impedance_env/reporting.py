@@ -123,8 +123,20 @@ def markdown_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _strict(value: Any) -> Any:
+    """``value`` with every non-finite float (an undefined statistic: the spread of one sample, say) as ``None``."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _strict(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_strict(v) for v in value]
+    return value
+
+
 def write_json(path: Path, payload: Any) -> None:
-    path.write_text(json.dumps(payload, indent=2, sort_keys=False) + "\n")
+    """``payload`` as strict JSON (``NaN`` and infinities written as ``null``), indented."""
+    path.write_text(json.dumps(_strict(payload), indent=2, sort_keys=False, allow_nan=False) + "\n")
 
 
 def percentiles(values: Iterable[float], qs: Sequence[float] = (5.0, 50.0, 95.0, 99.0)) -> dict[str, float]:

@@ -57,6 +57,8 @@ def _error_line(capsys, argv: list[str], command: str) -> str:
         (["bench", "--num-envs", "0"], "bench", "--num-envs"),
         (["robustness", "--episodes", "0"], "robustness", "--episodes"),
         (["robustness", "--episodes", "1", "--wall-stiffness", "2", "1"], "robustness", "wall_stiffness"),
+        (["robustness", "--episodes", "1", "--controllers", "fs,fs"], "robustness", "distinct"),
+        (["robustness", "--episodes", "1", "--controllers", ","], "robustness", "controllers"),
     ],
 )
 def test_user_errors_are_one_line_with_status_2_and_write_nothing(tmp_path, capsys, argv, command, named) -> None:

@@ -296,3 +296,18 @@ def test_exact_binomial_interval_and_rank_correlation() -> None:
     ranks_y = np.array([2, 1, 4, 3, 5])
     expected = 1 - 6 * np.sum((np.arange(1, 6) - ranks_y) ** 2) / (5 * (25 - 1))  # no ties: the textbook formula
     assert rank_correlation(x, ranks_y * 1.0)["rho"] == pytest.approx(expected)
+
+
+def test_written_json_is_strict(tmp_path) -> None:
+    """An undefined statistic (NaN, inf) is written as ``null``: every parser reads the file."""
+    import json
+
+    from puma_impedance_env.reporting import write_json
+
+    path = tmp_path / "x.json"
+    write_json(path, {"rho": math.nan, "rows": [1.0, math.inf, -math.inf, (2.0, math.nan)], "n": 3})
+
+    def refuse(constant: str) -> None:
+        raise ValueError(constant)
+
+    assert json.loads(path.read_text(), parse_constant=refuse) == {"rho": None, "rows": [1.0, None, None, [2.0, None]], "n": 3}

@@ -332,8 +332,10 @@ def run_robustness(
     if noise not in NOISE_SETTINGS:
         raise ValueError(f"noise must be 'off', 'on' or 'both', got {noise!r}")
     unknown = [c for c in controllers if c not in CONTROLLERS]
-    if unknown:
-        raise ValueError(f"controllers must be registered ({', '.join(CONTROLLERS)}), got {unknown}")
+    if unknown or not controllers or len(set(controllers)) != len(controllers):
+        raise ValueError(
+            f"controllers must be one or more distinct registered names ({', '.join(CONTROLLERS)}), got {list(controllers)}"
+        )
     ranges = DomainRandomization.coerce(randomization or True)
     overrides = {f: getattr(ranges, f) for f in ranges.__dataclass_fields__}
     settings = {"off": [False], "on": [True], "both": [False, True]}[noise]
