@@ -288,13 +288,14 @@ class BatchedExponentialTrapezoid:
             self._run(self.level(levels[0]), None)
             return
         state = p.state
-        start = (state.copy(), p.force.copy(), p.contact_torque.copy())
+        start = state.copy()
         result = np.empty_like(state)
         impulse = np.zeros(p.batch)
         for n in levels:
-            np.copyto(state, start[0])
-            np.copyto(p.force, start[1])
-            np.copyto(p.contact_torque, start[2])
+            np.copyto(state, start)
+            # everything derived from the state (kinematics, penetration, force, J^T F) back at the start too:
+            # the first sub-step's contact-free test and the energy meters read them
+            p.update_contact(state[0], state[1])
             mine = counts == n
             self._run(self.level(n), mine)
             result[:, mine] = state[:, mine]

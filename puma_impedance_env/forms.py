@@ -158,10 +158,9 @@ def _gym_vector_config(venv: gym.vector.VectorEnv) -> EnvConfig:
             why = "it changes the observations"
         elif isinstance(layer, VectorActionWrapper) and name != "ClipAction":
             why = "it changes the actions"
-        elif (
-            layer.single_observation_space != layer.env.single_observation_space
-            or layer.single_action_space != layer.env.single_action_space
-        ):
+        elif layer.single_observation_space != layer.env.single_observation_space or (
+            layer.single_action_space != layer.env.single_action_space and name != "ClipAction"
+        ):  # (ClipAction widens the action space to all reals by design and clips to the env's)
             why = "it changes the observation or action space"
         if why is not None:
             raise ValueError(f"the vector env is wrapped in {name}, which cannot be used here: {why}")

@@ -79,10 +79,18 @@ class BatchedVecEnvBase(VecEnv):
     ) -> list[Any]:
         """``render`` (one frame per sub-env), ``get_wrapper_attr`` (as :meth:`get_attr`), or a method of the batch.
 
+        ``get_state`` and ``set_state`` act per sub-env, as on a ``DummyVecEnv`` of single envs
+        (each sub-env's ``EnvState``; ``set_state(state)`` sets every indexed sub-env from it).
         Other names call the vector env's method once (for all sub-envs) and repeat its
         result; ``reset``, ``step`` and ``close`` are refused (use the ``VecEnv``'s own).
         """
         idx = list(self._get_indices(indices))
+        if method_name == "get_state":
+            return [self.venv.get_state(i, *method_args, **method_kwargs) for i in idx]
+        if method_name == "set_state":
+            for i in idx:
+                self.venv.set_state(*method_args, index=i, **method_kwargs)
+            return [None for _ in idx]
         if method_name == "render":
             frames = self.venv.render()
             return [None if frames is None else frames[i] for i in idx]

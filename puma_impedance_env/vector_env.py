@@ -4,7 +4,7 @@
 builds :class:`PumaImpedanceVectorEnv`, a face over the batched kernel
 (:class:`~puma_impedance_env.simulator.BatchedSimulator`): one call advances all N envs
 with NumPy over the batch and Pinocchio's batched ABA.  Every sub-env follows the single
-env's trajectory for the same seed and actions (to rounding, a test checks 1e-12).  :class:`~puma_impedance_env.sb3_vec_env.PumaSB3VecEnv` presents it
+env's trajectory for the same seed and actions (to rounding: tests check 1e-12, and 1e-9 at a 1e8 N/m wall).  :class:`~puma_impedance_env.sb3_vec_env.PumaSB3VecEnv` presents it
 to Stable-Baselines3; ``puma-impedance bench`` measures it.
 """
 
@@ -109,7 +109,7 @@ class PumaImpedanceVectorEnv(ConfigParameters, VectorEnv):
     observation, rewards, termination and randomization.  Sub-env ``i`` reset with seed
     ``s`` and fed the actions ``a_i`` follows the single env reset with seed ``s`` and
     fed ``a_i`` (to rounding: the batched kinematics sum in another order than
-    Pinocchio's, about 1e-16 relative; a test checks 1e-12 over contact and autoresets).
+    Pinocchio's, about 1e-16 relative; a test checks 1e-12 over contact and autoresets, 1e-9 at the stiffest wall, 1e8 N/m).
 
     ## Action Space
 

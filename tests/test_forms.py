@@ -34,6 +34,7 @@ def _forms():
     yield "wrapped", lambda: gym.wrappers.RecordEpisodeStatistics(gym.wrappers.ClipAction(gym.make(ENV_ID, **KW)))
     yield "flatten (same layout)", lambda: gym.wrappers.FlattenObservation(gym.make(ENV_ID, **KW))
     yield "make_vec", lambda: gym.make_vec(ENV_ID, num_envs=2, **KW)
+    yield "vector ClipAction", lambda: gym.wrappers.vector.ClipAction(gym.make_vec(ENV_ID, num_envs=2, **KW))
     yield "SyncVectorEnv", lambda: SyncVectorEnv([lambda: gym.make(ENV_ID, **KW)] * 2)
     yield "DummyVecEnv", lambda: DummyVecEnv([lambda: gym.make(ENV_ID, **KW)] * 2)
     yield "VecMonitor(PumaSB3VecEnv)", lambda: VecMonitor(PumaSB3VecEnv(2, **KW))

@@ -190,6 +190,25 @@ def test_a_sub_env_set_from_an_ended_episode_continues_as_the_original(mode: str
         same_step.set_state(snapshot, 0)
 
 
+def test_sb3_vec_env_snapshots_per_sub_env_as_a_dummy_vec_env() -> None:
+    """``env_method("get_state"/"set_state", indices=...)`` acts per sub-env, as on a ``DummyVecEnv``."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from puma_impedance_env.sb3_vec_env import PumaSB3VecEnv
+
+    ours, theirs = PumaSB3VecEnv(2, seed=0, **NOISY), DummyVecEnv([lambda: gym.make(ENV_ID, **NOISY)] * 2)
+    theirs.seed(0)
+    for env in (ours, theirs):
+        env.reset()
+        for a in _actions(20, (2, 6)):
+            env.step(a)
+    (mine,), (dummy,) = ours.env_method("get_state", indices=[1]), theirs.env_method("get_state", indices=[1])
+    np.testing.assert_allclose(mine.plant, dummy.plant, rtol=1e-12, atol=1e-12)
+    ours.env_method("set_state", mine, indices=[0])  # (sub-env 0 continues as sub-env 1)
+    x = ours.step(np.zeros((2, 6), np.float32))[0]
+    np.testing.assert_array_equal(x[0], x[1])
+
+
 def test_sb3_vec_env_copies_continue() -> None:
     from puma_impedance_env.sb3_vec_env import PumaSB3VecEnv
 

@@ -105,6 +105,18 @@ def test_sub_envs_follow_single_envs_through_contact_and_autoreset(kwargs):
         assert counts["truncated"] >= 1, counts
 
 
+@pytest.mark.parametrize("damping", [0.0, 3000.0])
+def test_sub_envs_follow_single_envs_at_the_stiffest_accepted_wall(damping: float) -> None:
+    """At 1e8 N/m (the bound) the stiff contact amplifies the two kinematics' rounding: equal to 1e-9, not 1e-12.
+
+    The arms bounce on such a wall, touching down at different steps: then the sub-envs take different
+    sub-step counts in one period (the batched integrator runs each count from the period's start; it
+    once left the first sub-step's contact-free test reading the previous count's end state).
+    """
+    counts = _run_pair(2, AutoresetMode.NEXT_STEP, 300, scale=1000.0, wall_stiffness=1e8, wall_damping=damping)
+    assert counts["contact"] >= 5 and counts["truncated"] >= 1, counts
+
+
 def test_stiff_randomized_walls_take_their_own_substeps_as_single_envs_do():
     """Each sub-env takes the sub-steps the single env takes (contact-aware rule), while they differ."""
     randomization = {"wall_stiffness": (0.3, 3.0), "wall_position": (-0.02, 0.02), "resistance": None,
