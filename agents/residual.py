@@ -284,14 +284,17 @@ class ResidualRule:
         return self.observer.build_batch(observation, self.applied, self.action)
 
     # --- explicit state -----------------------------------------------------------------------------
-    def get_state(self) -> dict[str, Any]:
-        """The rule's per-env state and its base's (copies)."""
-        arrays = {
+    def _arrays(self) -> dict[str, np.ndarray]:
+        """The rule's per-env state by name (the arrays themselves, not copies)."""
+        return {
             "action": self.action, "applied": self.applied, "saturated": self.saturated, "starts": self.starts,
             "position_error_sum": self.position_error_sum, "episode_steps": self.episode_steps, "steps": self.steps,
             **{f"sum:{k}": v for k, v in self.sums.items()}, **{f"episode:{k}": v for k, v in self.episode.items()},
         }  # fmt: skip
-        state: dict[str, Any] = {k: np.array(v, copy=True) for k, v in arrays.items()}
+
+    def get_state(self) -> dict[str, Any]:
+        """The rule's per-env state and its base's (copies)."""
+        state: dict[str, Any] = {k: np.array(v, copy=True) for k, v in self._arrays().items()}
         get_base = getattr(self.base, "get_state", None)
         state["base"] = get_base() if callable(get_base) else None
         state["arguments"] = dict(self.arguments)
@@ -303,8 +306,8 @@ class ResidualRule:
         :raises ValueError: for a state of a rule with other arguments (base, its arguments,
             scale, action repeat, number of envs) or another layout.
         """
-        mine = self.get_state()
-        if not isinstance(state, dict) or set(state) != set(mine):
+        mine = self._arrays()
+        if not isinstance(state, dict) or set(state) != {*mine, "base", "arguments"}:
             raise ValueError("set_state: not a state of the residual rule (from get_state())")
         theirs = state["arguments"]
         if theirs != self.arguments:
@@ -315,7 +318,7 @@ class ResidualRule:
                 f"{ {k: self.arguments[k] for k in differ} }); make it with the same arguments"
             )
         for key, value in mine.items():
-            if key not in ("base", "arguments") and np.shape(state[key]) != np.shape(value):
+            if np.shape(state[key]) != np.shape(value):
                 raise ValueError(f"set_state: the rule's {key} has shape {np.shape(state[key])}, this rule's {np.shape(value)}")
 
     def set_state(self, state: dict[str, Any]) -> None:
@@ -326,11 +329,7 @@ class ResidualRule:
         :raises ValueError: see :meth:`check_state`.
         """
         self.check_state(state)
-        targets = {"action": self.action, "applied": self.applied, "saturated": self.saturated, "starts": self.starts,
-                   "position_error_sum": self.position_error_sum, "episode_steps": self.episode_steps,
-                   "steps": self.steps, **{f"sum:{k}": v for k, v in self.sums.items()},
-                   **{f"episode:{k}": v for k, v in self.episode.items()}}  # fmt: skip
-        for key, target in targets.items():
+        for key, target in self._arrays().items():
             target[...] = state[key]
         set_base = getattr(self.base, "set_state", None)
         if state["base"] is not None and callable(set_base):

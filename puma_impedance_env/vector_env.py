@@ -539,11 +539,7 @@ class PumaImpedanceVectorEnv(ConfigParameters, VectorEnv):
             if self._needs_reset:
                 raise RuntimeError("set_state(state, index) before the first reset(): reset (or set every sub-env) first")
             ended = bool(state.ended) or (self.max_episode_steps is not None and state.steps >= self.max_episode_steps)
-            if ended and self.autoreset_mode == AutoresetMode.SAME_STEP:
-                raise ValueError(
-                    "set_state(state, index): the snapshot's episode has ended, and with autoreset_mode=SAME_STEP "
-                    "a sub-env never stands at an ended episode; reset it instead (or use NEXT_STEP or DISABLED)"
-                )
+            self._check_ended_allowed(np.array([ended]), "set_state(state, index)")
             self.simulator.set_state(i, state)
             self._autoreset[i] = ended
             if i in self._renderers:
@@ -555,12 +551,7 @@ class PumaImpedanceVectorEnv(ConfigParameters, VectorEnv):
             raise ValueError(f"set_state: the snapshot holds {len(state.envs)} sub-envs, this env {self.num_envs}")
         for i, sub in enumerate(state.envs):
             sub.check(self.config)
-        if self.autoreset_mode == AutoresetMode.SAME_STEP and np.any(state.autoreset):
-            raise ValueError(
-                f"set_state(state): sub-env(s) {np.flatnonzero(state.autoreset).tolist()} of the snapshot ended their "
-                "episode, and with autoreset_mode=SAME_STEP a sub-env never stands at an ended episode; "
-                "take the snapshot from an env with the same autoreset mode"
-            )
+        self._check_ended_allowed(np.asarray(state.autoreset), "set_state(state)")
         for i, sub in enumerate(state.envs):
             self.simulator.set_state(i, sub)
         for renderer in self._renderers.values():
@@ -568,6 +559,15 @@ class PumaImpedanceVectorEnv(ConfigParameters, VectorEnv):
         self._autoreset[:] = state.autoreset
         self._needs_reset = False
         self._last_step = None
+
+    def _check_ended_allowed(self, ended: np.ndarray, where: str) -> None:
+        """Refuse restoring ended episodes under ``SAME_STEP``, where a sub-env never stands at one."""
+        if self.autoreset_mode == AutoresetMode.SAME_STEP and ended.any():
+            raise ValueError(
+                f"{where}: sub-env(s) {np.flatnonzero(ended).tolist()} of the snapshot ended their episode, and with "
+                "autoreset_mode=SAME_STEP a sub-env never stands at an ended episode; reset instead, or take the "
+                "snapshot from an env with the same autoreset mode"
+            )
 
     def _sub_state(self, i: int) -> EnvState:
         """Sub-env ``i``'s snapshot, with whether its episode ended at the last step (a pending autoreset)."""
