@@ -15,6 +15,8 @@ from typing import Any, Sequence
 
 import numpy as np
 from gymnasium import logger, spaces
+from gymnasium.envs.registration import EnvSpec
+from gymnasium.envs.registration import spec as env_spec
 from gymnasium.error import ResetNeeded
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
@@ -25,6 +27,7 @@ from .batched import BatchedPlant
 from .config import ConfigParameters, EnvConfig
 from .core import OBS_INDEX, OBS_SIZE, RENDER_MODES, SIGNAL_NAMES, check_action, check_render_mode
 from .plant import PlantParameters
+from .registration import ENV_ID
 from .rendering import check_render_every, render_fps_of
 from .simulator import BatchedSimulator, EnvState
 from .validation import integer
@@ -314,10 +317,26 @@ class PumaImpedanceVectorEnv(ConfigParameters, VectorEnv):
         """
         if name in self._PER_ENV:
             return tuple(getattr(self, name))
+        if name == "spec":  # a sub-env's spec is the single env's, as a SyncVectorEnv's sub-envs carry it
+            single = self.single_spec
+            return tuple(single for _ in range(self.num_envs))
         if name.startswith("_") or not hasattr(self, name):
             raise AttributeError(f"{type(self).__name__} has no sub-env attribute {name!r}")
         value = getattr(self, name)
         return tuple(value for _ in range(self.num_envs))
+
+    @property
+    def single_spec(self) -> EnvSpec:
+        """The single env's spec with this batch's arguments: ``gym.make(venv.single_spec)`` builds one sub-env.
+
+        It is the registered ``PumaImpedance-v0`` (or this env's registered id) with the sub-envs'
+        parameters, render mode and ``max_episode_steps``, as a ``SyncVectorEnv``'s sub-envs carry it.
+        """
+        registered = env_spec(self.spec.id if self.spec is not None else ENV_ID)
+        kwargs = dict(self.config.kwargs())
+        if self.render_mode is not None:
+            kwargs.update(render_mode=self.render_mode, render_every=self.render_every)
+        return replace(registered, kwargs=kwargs, max_episode_steps=self.max_episode_steps)
 
     def set_attr(self, name: str, values: Any) -> None:
         """Set a shared attribute; ``values`` is one value, or a list/tuple of N equal values.

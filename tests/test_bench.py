@@ -84,3 +84,27 @@ def test_the_numba_kinematics_of_the_compiled_benchmark_equal_the_librarys(monke
     spec.loader.exec_module(module)
     for n in (1, 7):
         assert module._Laws(n).difference() < 1e-12
+
+
+def test_the_benchs_batched_workload_takes_the_base_substep_count_in_every_period():
+    """The floor (two ``abaInParallel`` calls per env-step) counts every ABA call of the bench's batched step.
+
+    The bench drives N = 256 envs with uniform +-20 V actions; if some period took the contact-aware rule's
+    extra sub-steps, the batched step would make more ABA calls than the floor counts (docs/bench/README.md).
+    """
+    import gymnasium as gym
+    import numpy as np
+
+    n = 256
+    rng = np.random.default_rng(0)
+    bank = rng.uniform(-20, 20, size=(8, n, 6)).astype(np.float32)
+    env = gym.make_vec("PumaImpedance-v0", num_envs=n, vectorization_mode="vector_entry_point")
+    env.reset(seed=0)
+    integrator = env.simulator.plant.integrator
+    touching = 0
+    for k in range(1500):  # more periods than the bench's calibration and 15 timed blocks step
+        env.step(bank[k % len(bank)])
+        assert (integrator.last_substeps == integrator.substeps).all(), k
+        touching += int((env.simulator.plant.penetration > 0).any())
+    assert touching > 0  # (some arms do reach their walls: the contact path is exercised)
+    env.close()

@@ -415,6 +415,33 @@ def test_get_and_set_attr():
         env.set_attr("dt", 2e-3)
 
 
+@pytest.mark.parametrize("form", ["vector", "sb3"])
+def test_a_sub_envs_spec_is_the_single_envs_and_makes_an_equal_sub_env(form):
+    """``get_attr("spec")`` as a ``SyncVectorEnv`` answers it: each sub-env's spec builds that sub-env."""
+    kwargs = {"wall_stiffness": 2e4, "sensor_noise": True, "max_episode_steps": 300}
+    if form == "vector":
+        venv = gym.make_vec(ENV_ID, num_envs=2, vectorization_mode="vector_entry_point", **kwargs)
+        specs = venv.get_attr("spec")
+    else:
+        venv = PumaSB3VecEnv(2, **kwargs).venv
+        specs = PumaSB3VecEnv(2, **kwargs).get_attr("spec", indices=[1])
+    sync_spec = gym.make_vec(ENV_ID, num_envs=1, vectorization_mode="sync", **kwargs).get_attr("spec")[0]
+    for spec in specs:
+        assert spec.id == ENV_ID and spec.max_episode_steps == 300 == sync_spec.max_episode_steps
+        assert spec.entry_point == sync_spec.entry_point
+        single = gym.make(spec)
+        assert single.unwrapped.config == venv.config
+        obs, _ = single.reset(seed=5)
+        vobs, _ = venv.reset(seed=[5, 6])
+        np.testing.assert_array_equal(obs, vobs[0])
+        rng = np.random.default_rng(1)
+        for _ in range(30):
+            a = rng.uniform(-20, 20, 6).astype(np.float32)
+            obs = single.step(a)[0]
+            vobs = venv.step(np.stack([a, a]))[0]
+        np.testing.assert_array_equal(obs, vobs[0])
+
+
 def test_per_env_models_only_when_dynamics_are_randomized():
     assert not PumaImpedanceVectorEnv(2).plant.per_env_models
     wall_only = {"resistance": None, "inductance": None, "motor_constant": None, "link_mass": None}
