@@ -36,6 +36,7 @@ import puma_impedance_env as pe
 from puma_impedance_env import EnvConfig, config_of
 from puma_impedance_env.core import REWARD_TERMS
 from puma_impedance_env.evaluation import Policy
+from puma_impedance_env.rendering import render_fps_of
 from puma_impedance_env.validation import real_array
 
 from .observation import AgentObservation
@@ -167,6 +168,8 @@ class ResidualRule:
         self.mapping = ResidualAction(v_max, scale)
         self.scale = self.mapping.scale
         self.action_repeat = int(action_repeat)
+        self.render_fps = render_fps_of(self.config.dt * self.action_repeat)
+        """``metadata["render_fps"]`` of the agent's env: one frame per agent step, ``1 / (dt action_repeat)``."""
         self.observer = AgentObservation(self.config)
         self.num_envs = n = int(num_envs)
         self.action = np.zeros((n, 6))
@@ -393,6 +396,7 @@ class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         )
         gym.Wrapper.__init__(self, env)
         self.rule = ResidualRule(env, base, scale, action_repeat, 1, base_kwargs)
+        self.metadata = dict(env.metadata, render_fps=self.rule.render_fps)  # (a video plays at real time)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
         self.observation_space = self.rule.observer.space
         self._obs: np.ndarray = np.zeros((1, 0))

@@ -115,6 +115,7 @@ class ResidualVecEnv(BatchedVecEnvBase):
         self._actions: np.ndarray | None = None
         self._needs_reset = True
         super().__init__(n, self.rule.observer.space, spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32))
+        self.metadata["render_fps"] = self.rule.render_fps  # (VecVideoRecorder: one frame per agent step)
         if seed is not None:
             self.seed(seed)
 

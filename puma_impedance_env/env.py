@@ -22,7 +22,7 @@ from .motors import MotorParameters
 from .plant import ElectromechanicalPlant, EnergyMeter, PlantParameters
 from .randomization import DomainRandomization, SensorNoise
 from .rendering import check_render_every, render_fps_of
-from .simulator import EnvState, Simulator
+from .simulator import EnvState, Simulator, generator_from_state, generator_state, restore_space_generators, space_generator_states
 from .task import CircleTrajectory, TargetImpedance
 
 __all__ = ["PumaImpedanceEnv", "get_state", "set_state"]
@@ -30,12 +30,23 @@ __all__ = ["PumaImpedanceEnv", "get_state", "set_state"]
 _VECTOR_NAMES = SIGNAL_NAMES[1:]
 
 
-def _rebuild(cls: type, kwargs: dict[str, Any], state: EnvState | None, spec: Any) -> "PumaImpedanceEnv":
-    """Unpickle/copy an env: build it from its arguments and continue from its snapshot."""
+def _rebuild(
+    cls: type, kwargs: dict[str, Any], state: EnvState | None, spec: Any, generators: dict[str, Any] | None = None
+) -> "PumaImpedanceEnv":
+    """Unpickle/copy an env: build it from its arguments and continue from its snapshot.
+
+    :param generators: the spaces' generators, and before the first reset the env's own
+        (what the snapshot does not carry).
+    """
     env = cls(**kwargs)
     if state is not None:
         env.set_state(state)
     env.spec = spec
+    if generators is not None:
+        if generators["np_random"] is not None:
+            env.np_random = generator_from_state(generators["np_random"])
+            env._np_random_seed = generators["np_random_seed"]
+        restore_space_generators((env.action_space, env.observation_space), generators["spaces"])
     return env
 
 
@@ -318,7 +329,12 @@ class PumaImpedanceEnv(ConfigParameters, gym.Env[np.ndarray, np.ndarray]):
         """Copies and pickles rebuild the env from its arguments and continue from its snapshot."""
         state = None if self.simulator.needs_reset else self.get_state()
         kwargs = dict(self.config.kwargs(), render_mode=self.render_mode, render_every=self.render_every)
-        return (_rebuild, (type(self), kwargs, state, self.spec))
+        generators = {
+            "np_random": generator_state(self._np_random) if state is None else None,  # (the snapshot carries it)
+            "np_random_seed": self._np_random_seed,
+            "spaces": space_generator_states((self.action_space, self.observation_space)),
+        }
+        return (_rebuild, (type(self), kwargs, state, self.spec, generators))
 
     # --- rendering --------------------------------------------------------------------------------
     def render(self) -> np.ndarray | None:

@@ -77,8 +77,16 @@ def _check_single(env: Any) -> EnvConfig:
     return config
 
 
-def _check_specs(specs: Any, where: str) -> None:
-    """Check the wrapper stacks recorded in Gymnasium specs (sub-envs in other processes)."""
+def _check_specs(layer: Any, where: str) -> None:
+    """Check the wrapper stacks recorded in the Gymnasium specs of sub-envs in other processes."""
+    try:
+        specs = layer.get_attr("spec")
+    except Exception as exc:  # (a spec holding a lambda cannot travel back from its worker)
+        raise ValueError(
+            f"{where}: the sub-envs' specs cannot be read from their processes ({type(exc).__name__}: {exc}); their "
+            "wrappers cannot be checked: make the sub-envs with gym.make and importable wrappers, or use a "
+            "DummyVecEnv / SyncVectorEnv"
+        ) from None
     for spec in specs:
         if spec is None:
             raise ValueError(
@@ -135,7 +143,7 @@ def _sb3_config(venv: Any) -> EnvConfig:
     if isinstance(layer, DummyVecEnv):
         return _same((_check_single(env) for env in layer.envs), "DummyVecEnv")
     if isinstance(layer, SubprocVecEnv):
-        _check_specs(layer.get_attr("spec"), "SubprocVecEnv")
+        _check_specs(layer, "SubprocVecEnv")
         return _same(layer.get_attr("config"), "SubprocVecEnv")
     venv_inner = getattr(layer, "venv", None)
     config = getattr(venv_inner, "config", None)
@@ -154,7 +162,9 @@ def _gym_vector_config(venv: gym.vector.VectorEnv) -> EnvConfig:
     while isinstance(layer, VectorWrapper):
         name = type(layer).__name__
         why = None
-        if isinstance(layer, VectorObservationWrapper):
+        if isinstance(layer, VectorObservationWrapper) and not (
+            name == "FlattenObservation" and layer.single_observation_space == layer.env.single_observation_space
+        ):  # (FlattenObservation of the flat Box is the identity, as on a single env)
             why = "it changes the observations"
         elif isinstance(layer, VectorActionWrapper) and name != "ClipAction":
             why = "it changes the actions"
@@ -168,7 +178,7 @@ def _gym_vector_config(venv: gym.vector.VectorEnv) -> EnvConfig:
     if isinstance(layer, SyncVectorEnv):
         return _same((_check_single(env) for env in layer.envs), "SyncVectorEnv")
     if isinstance(layer, AsyncVectorEnv):
-        _check_specs(layer.get_attr("spec"), "AsyncVectorEnv")
+        _check_specs(layer, "AsyncVectorEnv")
         return _same(layer.get_attr("config"), "AsyncVectorEnv")
     config = getattr(layer, "config", None)
     if isinstance(config, EnvConfig):

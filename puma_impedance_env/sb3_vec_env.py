@@ -140,6 +140,7 @@ class PumaSB3VecEnv(BatchedVecEnvBase):
         self.info_keys = None if info_keys is None else tuple(info_keys)
         self._actions: np.ndarray | None = None
         super().__init__(self.venv.num_envs, self.venv.single_observation_space, self.venv.single_action_space)
+        self.metadata["render_fps"] = self.venv.metadata["render_fps"]  # (VecVideoRecorder: one frame per step)
         if seed is not None:
             self.seed(seed)
 

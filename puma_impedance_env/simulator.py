@@ -62,7 +62,8 @@ from .plant import ElectromechanicalPlant, EnergyMeter, PlantParameters
 from .randomization import NoiseState, NoiseStreams
 from .task import DesiredTable, ImpedanceIntegrator
 
-__all__ = ["EnvState", "Simulator", "BatchedSimulator", "generator_from_state"]
+__all__ = ["EnvState", "Simulator", "BatchedSimulator", "generator_from_state", "generator_state", "space_generator_states",
+           "restore_space_generators"]
 
 # the clip ufunc itself (np.clip adds about 1.4 us of Python wrapping per call)
 _clip = getattr(getattr(np, "_core", getattr(np, "core", None)), "umath", None)
@@ -83,6 +84,23 @@ def generator_from_state(state: dict[str, Any]) -> np.random.Generator:
     bit_generator = kind()
     bit_generator.state = state
     return np.random.Generator(bit_generator)
+
+
+def generator_state(rng: np.random.Generator | None) -> dict[str, Any] | None:
+    """The state of ``rng``'s bit generator (a plain dict), or ``None`` for no generator."""
+    return None if rng is None else rng.bit_generator.state
+
+
+def space_generator_states(spaces: Sequence[Any]) -> tuple[dict[str, Any] | None, ...]:
+    """The states of the spaces' own generators (``space.sample()``), ``None`` where a space has not made one."""
+    return tuple(generator_state(getattr(space, "_np_random", None)) for space in spaces)
+
+
+def restore_space_generators(spaces: Sequence[Any], states: Sequence[dict[str, Any] | None]) -> None:
+    """Give each space a generator at the recorded state (:func:`space_generator_states`); ``None`` leaves it."""
+    for space, state in zip(spaces, states):
+        if state is not None:
+            space._np_random = generator_from_state(state)
 
 
 def _frozen(array: np.ndarray) -> np.ndarray:

@@ -29,7 +29,14 @@ from .core import OBS_INDEX, OBS_SIZE, RENDER_MODES, SIGNAL_NAMES, check_action,
 from .plant import PlantParameters
 from .registration import ENV_ID
 from .rendering import check_render_every, render_fps_of
-from .simulator import BatchedSimulator, EnvState
+from .simulator import (
+    BatchedSimulator,
+    EnvState,
+    generator_from_state,
+    generator_state,
+    restore_space_generators,
+    space_generator_states,
+)
 from .validation import integer
 
 __all__ = ["PumaImpedanceVectorEnv", "VectorEnvState", "select_info_rows", "info_row_dicts", "MAX_NUM_ENVS", "MAX_NUM_THREADS"]
@@ -306,24 +313,74 @@ class PumaImpedanceVectorEnv(ConfigParameters, VectorEnv):
     #: shared attributes :meth:`set_attr` may change (one value for all sub-envs)
     _SETTABLE = ("reward_weights",)
 
+    #: the batch's own attributes, which a sub-env (a single env) does not have
+    _BATCH_ONLY = ("num_envs", "num_threads", "autoreset_mode", "closed", "max_episode_steps", "single_observation_space",
+                   "single_action_space", "single_spec", "reward_terms")  # fmt: skip
+    #: a single env's objects that the batch does not hold per sub-env
+    _NOT_PER_ENV = ("unwrapped", "plant", "simulator", "energy_meter")
+
     def get_attr(self, name: str) -> tuple[Any, ...]:
         """Attribute ``name`` of every sub-env, as :meth:`SyncVectorEnv.get_attr` returns it.
 
         Per-env attributes (``plant_parameters``, ``np_random``, ``np_random_seed``,
         ``elapsed_steps``) differ between sub-envs; the others (``motor``, ``dt``, ``config``,
-        ...) are shared and repeated.
+        ...) are shared and repeated. ``observation_space``, ``action_space``, ``spec`` and
+        ``metadata`` are a sub-env's (the single env's), not the batch's.
 
-        :raises AttributeError: if the env has no such attribute.
+        :raises AttributeError: if a sub-env has no such attribute, for the batch's own attributes
+            (``num_envs``, ...), and for the single env's objects that the batch does not hold per
+            sub-env (``unwrapped``, ``plant``, ``simulator``; :meth:`get_state` gives a sub-env's state).
         """
+        n = self.num_envs
         if name in self._PER_ENV:
             return tuple(getattr(self, name))
-        if name == "spec":  # a sub-env's spec is the single env's, as a SyncVectorEnv's sub-envs carry it
-            single = self.single_spec
-            return tuple(single for _ in range(self.num_envs))
-        if name.startswith("_") or not hasattr(self, name):
+        if name in self._NOT_PER_ENV:
+            raise AttributeError(
+                f"{type(self).__name__}.get_attr({name!r}): the batch holds no per-sub-env {name}; "
+                "get_state(i) gives sub-env i's state, get_attr('config') its parameters"
+            )
+        if name in self._BATCH_ONLY:
+            raise AttributeError(f"{name!r} is the vector env's own attribute (venv.{name}), not a sub-env's")
+        single = {
+            "spec": lambda: self.single_spec,  # (as a SyncVectorEnv's sub-envs carry it)
+            "observation_space": lambda: self.single_observation_space,
+            "action_space": lambda: self.single_action_space,
+            "metadata": lambda: {k: v for k, v in self.metadata.items() if k != "autoreset_mode"},
+        }.get(name)
+        if single is not None:
+            value = single()
+        elif name.startswith("_") or not hasattr(self, name):
             raise AttributeError(f"{type(self).__name__} has no sub-env attribute {name!r}")
-        value = getattr(self, name)
-        return tuple(value for _ in range(self.num_envs))
+        else:
+            value = getattr(self, name)
+        return tuple(value for _ in range(n))
+
+    def call(self, name: str, *args: Any, **kwargs: Any) -> tuple[Any, ...]:
+        """A sub-env method of every sub-env, or an attribute, as :meth:`SyncVectorEnv.call` returns it.
+
+        ``get_state`` gives each sub-env's ``EnvState``; ``set_state(state)`` sets every sub-env from
+        one ``EnvState``; ``render`` gives each sub-env's frame; an attribute's name gives
+        :meth:`get_attr`'s answer.
+
+        :raises AttributeError: for other methods (``reset``, ``step`` and ``close`` are the vector env's own).
+        """
+        n = self.num_envs
+        if name == "get_state":
+            return tuple(self.get_state(i, *args, **kwargs) for i in range(n))
+        if name == "set_state":
+            for i in range(n):
+                self.set_state(*args, index=i, **kwargs)
+            return tuple(None for _ in range(n))
+        if name == "render":
+            frames = self.render(*args, **kwargs)
+            return tuple(None for _ in range(n)) if frames is None else tuple(frames)
+        if name in ("reset", "step", "close"):
+            raise AttributeError(f"call({name!r}): use the vector env's own {name}(), which acts on every sub-env")
+        value = self.get_attr(name)
+        if callable(value[0]) and not isinstance(value[0], type):
+            raise AttributeError(f"call({name!r}): the batch has no per-sub-env method {name!r}; "
+                                 "supported: get_state, set_state, render, and attribute names")  # fmt: skip
+        return value
 
     @property
     def single_spec(self) -> EnvSpec:
@@ -371,14 +428,7 @@ class PumaImpedanceVectorEnv(ConfigParameters, VectorEnv):
         :returns: the observations (N, 67) and the info of the reset sub-envs.
         """
         n = self.num_envs
-        if seed is None:
-            seeds: list[int | None] = [None] * n
-        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-            seeds = [int(seed) + i for i in range(n)]
-        else:
-            seeds = list(seed)
-            if len(seeds) != n:
-                raise ValueError(f"seed: a list of seeds must have num_envs = {n} entries, got {len(seeds)}")
+        seeds = self._seeds_of(seed)
         mask = np.ones(n, dtype=bool)
         if options is not None and "reset_mask" in options:
             mask = options["reset_mask"]
@@ -398,6 +448,22 @@ class PumaImpedanceVectorEnv(ConfigParameters, VectorEnv):
             info = select_info_rows(info, mask)
         self._add_reset_info(info, rows)
         return self.simulator.signals.astype(np.float32), info
+
+    def _seeds_of(self, seed: Any) -> list[int | None]:
+        """Every sub-env's seed of :meth:`reset`, all checked before anything changes."""
+        n = self.num_envs
+        if seed is None:
+            return [None] * n
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_)):
+            return [integer(seed, "seed", minimum=0) + i for i in range(n)]
+        if not isinstance(seed, (list, tuple, np.ndarray)):
+            raise ValueError(
+                f"seed must be None, an integer >= 0 (sub-env i gets seed + i) or a list of num_envs = {n} "
+                f"integers >= 0 or None; got {seed!r} ({type(seed).__name__})"
+            )
+        if len(seed) != n:
+            raise ValueError(f"seed: a list of seeds must have num_envs = {n} entries, got {len(seed)}")
+        return [None if s is None else integer(s, f"seed[{i}]", minimum=0) for i, s in enumerate(seed)]
 
     def step(
         self, actions: np.ndarray, hold: np.ndarray | None = None
@@ -608,7 +674,16 @@ class PumaImpedanceVectorEnv(ConfigParameters, VectorEnv):
             render_mode=self.render_mode,
             render_every=self.render_every,
         )
-        return (_rebuild, (type(self), self.num_envs, kwargs, state, self.spec))
+        sim = self.simulator
+        generators = {
+            "rngs": [generator_state(rng) for rng in sim.rngs] if state is None else None,  # (the snapshot carries them)
+            "rng_seeds": list(sim.rng_seeds),
+            "spaces": space_generator_states(self._spaces()),
+        }
+        return (_rebuild, (type(self), self.num_envs, kwargs, state, self.spec, generators))
+
+    def _spaces(self) -> tuple[spaces.Space, ...]:
+        return (self.action_space, self.observation_space, self.single_action_space, self.single_observation_space)
 
     # --- rendering ----------------------------------------------------------------------------------
     def render(self) -> tuple[np.ndarray, ...] | None:
@@ -717,10 +792,28 @@ class VectorEnvState:
     autoreset: np.ndarray
 
 
-def _rebuild(cls: type, num_envs: int, kwargs: dict[str, Any], state: VectorEnvState | None, spec: Any) -> Any:
-    """Unpickle/copy a vector env: build it from its arguments and continue from its snapshot."""
+def _rebuild(
+    cls: type,
+    num_envs: int,
+    kwargs: dict[str, Any],
+    state: VectorEnvState | None,
+    spec: Any,
+    generators: dict[str, Any] | None = None,
+) -> Any:
+    """Unpickle/copy a vector env: build it from its arguments and continue from its snapshot.
+
+    :param generators: the spaces' generators, and before the first reset the sub-envs' own
+        (what the snapshot does not carry).
+    """
     venv = cls(num_envs, **kwargs)
     if state is not None:
         venv.set_state(state)
     venv.spec = spec
+    if generators is not None:
+        sim = venv.simulator
+        if generators["rngs"] is not None:
+            for i, (rng, seed) in enumerate(zip(generators["rngs"], generators["rng_seeds"])):
+                if rng is not None:
+                    sim.rngs[i], sim.rng_seeds[i] = generator_from_state(rng), seed
+        restore_space_generators(venv._spaces(), generators["spaces"])
     return venv

@@ -35,6 +35,7 @@ def _forms():
     yield "flatten (same layout)", lambda: gym.wrappers.FlattenObservation(gym.make(ENV_ID, **KW))
     yield "make_vec", lambda: gym.make_vec(ENV_ID, num_envs=2, **KW)
     yield "vector ClipAction", lambda: gym.wrappers.vector.ClipAction(gym.make_vec(ENV_ID, num_envs=2, **KW))
+    yield "vector flatten (same layout)", lambda: gym.wrappers.vector.FlattenObservation(gym.make_vec(ENV_ID, num_envs=2, **KW))
     yield "SyncVectorEnv", lambda: SyncVectorEnv([lambda: gym.make(ENV_ID, **KW)] * 2)
     yield "DummyVecEnv", lambda: DummyVecEnv([lambda: gym.make(ENV_ID, **KW)] * 2)
     yield "VecMonitor(PumaSB3VecEnv)", lambda: VecMonitor(PumaSB3VecEnv(2, **KW))
@@ -69,6 +70,20 @@ def test_subprocess_vec_env_form() -> None:
                 make_controller("fs", bad)
         finally:
             bad.close()
+    finally:
+        venv.close()
+
+
+def _double(env: gym.Env) -> gym.Env:
+    return gym.wrappers.TransformObservation(env, lambda o: 2 * o, env.observation_space)
+
+
+def test_async_sub_envs_whose_wrappers_cannot_be_read_back_are_refused_clearly() -> None:
+    """A sub-env spec holding a lambda cannot leave its worker: a named refusal, not a pickling traceback."""
+    venv = gym.make_vec(ENV_ID, num_envs=2, vectorization_mode="async", wrappers=[_double])
+    try:
+        with pytest.raises(ValueError, match="AsyncVectorEnv: the sub-envs' specs cannot be read"):
+            make_controller("fs", venv)
     finally:
         venv.close()
 

@@ -94,6 +94,33 @@ def test_made_env_with_its_wrappers_continues_and_truncates_at_the_same_step(rou
     assert got[-1][3] and not got[-2][3]  # truncated at step 700, as the original
 
 
+@pytest.mark.parametrize("copier", [copy.deepcopy, lambda env: pickle.loads(pickle.dumps(env))], ids=["deepcopy", "pickle"])
+@pytest.mark.parametrize("form", ["single", "vector"])
+def test_copies_carry_the_spaces_generators_and_a_not_yet_reset_envs_generator(copier: Callable, form: str) -> None:
+    """``action_space.sample()`` exploration and the first randomized reset continue in a copy as in the original."""
+
+    def make() -> Any:
+        if form == "single":
+            return gym.make(ENV_ID, randomization=True, sensor_noise=True)
+        return PumaImpedanceVectorEnv(2, randomization=True, sensor_noise=True)
+
+    env = make()
+    env.action_space.seed(7)
+    env.action_space.sample()
+    env.np_random  # (the env's generator made, with a random seed, before any reset)
+    clone = copier(env)
+    np.testing.assert_array_equal(clone.action_space.sample(), env.action_space.sample())
+    np.testing.assert_array_equal(clone.reset()[0], env.reset()[0])  # the same randomized plant and noise
+    assert clone.np_random_seed == env.np_random_seed
+    env.observation_space.seed(3)
+    env.step(env.action_space.sample())
+    clone = copier(env)
+    np.testing.assert_array_equal(clone.observation_space.sample(), env.observation_space.sample())
+    action = env.action_space.sample()
+    np.testing.assert_array_equal(clone.action_space.sample(), action)
+    np.testing.assert_array_equal(clone.step(action)[0], env.step(action)[0])
+
+
 def test_snapshot_contents_and_refusals() -> None:
     env = PumaImpedanceEnv(**NOISY)
     with pytest.raises(RuntimeError, match="reset"):

@@ -272,6 +272,29 @@ def test_step_before_reset_and_bad_arguments():
         env.reset(seed=[1, 2, 3])
 
 
+@pytest.mark.parametrize(
+    "bad, named",
+    [([7, "x", 9], "seed\\[1\\]"), ([7, 2.5, 9], "seed\\[1\\]"), ([1, -2, 3], "seed\\[1\\]"), ([[1], [2], [3]], "seed\\[0\\]"),
+     (True, "seed"), (1.5, "seed"), ("abc", "seed"), (-1, "seed"), ([1, 2], "3 entries")],
+)  # fmt: skip
+def test_bad_seeds_are_refused_before_any_sub_env_is_reseeded(bad, named):
+    env = PumaImpedanceVectorEnv(3)
+    env.reset(seed=0)
+    before = env.get_state()
+    with pytest.raises(ValueError, match=named):
+        env.reset(seed=bad)
+    assert env.np_random_seed == (0, 1, 2)
+    after = env.get_state()
+    assert [s.rng for s in after.envs] == [s.rng for s in before.envs]
+    np.testing.assert_array_equal(env.step(np.zeros((3, 6)))[0], _step_zero(3))  # the episode goes on untouched
+
+
+def _step_zero(n: int) -> np.ndarray:
+    env = PumaImpedanceVectorEnv(n)
+    env.reset(seed=0)
+    return env.step(np.zeros((n, 6)))[0]
+
+
 def test_same_seed_same_run_bit_for_bit_and_seeds_per_sub_env():
     def run(seed):
         env = PumaImpedanceVectorEnv(3, randomization=True, sensor_noise=True, max_episode_steps=40)
@@ -440,6 +463,34 @@ def test_a_sub_envs_spec_is_the_single_envs_and_makes_an_equal_sub_env(form):
             obs = single.step(a)[0]
             vobs = venv.step(np.stack([a, a]))[0]
         np.testing.assert_array_equal(obs, vobs[0])
+
+
+def test_get_attr_and_call_answer_for_the_sub_envs_as_a_sync_vector_env_does():
+    kwargs = {"randomization": True}
+    env = PumaImpedanceVectorEnv(2, **kwargs)
+    sync = gym.make_vec(ENV_ID, num_envs=2, vectorization_mode="sync", **kwargs)
+    env.reset(seed=3)
+    sync.reset(seed=3)
+    for name in ("observation_space", "action_space", "dt", "render_mode", "np_random_seed", "metadata"):
+        assert env.get_attr(name) == sync.get_attr(name), name
+        assert env.call(name) == sync.call(name), name
+    assert [repr(p) for p in env.get_attr("plant_parameters")] == [repr(p) for p in sync.get_attr("plant_parameters")]
+    # the sub-envs' states, one per sub-env, and set_state of all from one
+    states = env.call("get_state")
+    sync_states = sync.call("get_state")
+    for mine, theirs in zip(states, sync_states):
+        np.testing.assert_array_equal(mine.plant, theirs.plant)
+    env.call("set_state", sync_states[1])
+    assert [repr(p) for p in env.get_attr("plant_parameters")] == [repr(sync_states[1].plant_parameters)] * 2
+    # what a sub-env does not have, or the batch cannot give per sub-env: refused, never the batch's value
+    for name in ("num_envs", "single_observation_space", "autoreset_mode", "unwrapped", "plant", "simulator"):
+        with pytest.raises(AttributeError, match=name):
+            env.get_attr(name)
+    for name in ("reset", "step", "close", "advance"):
+        with pytest.raises(AttributeError):
+            env.call(name)
+    env.close()
+    sync.close()
 
 
 def test_per_env_models_only_when_dynamics_are_randomized():

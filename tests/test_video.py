@@ -145,3 +145,50 @@ def test_record_video_plays_in_real_time(tmp_path):
         first, last = clip.get_frame(0.0), clip.get_frame(clip.duration - 2 / clip.fps)
     assert first.shape == (480, 480, 3)
     assert np.abs(first.astype(int) - last.astype(int)).mean() > 0.5  # the arm moved in the video
+
+
+@pytest.mark.parametrize("form", ["sb3", "residual_vec", "residual_wrapper"])
+def test_videos_of_the_adaptors_play_in_real_time(tmp_path, form):
+    """``render_fps`` of the SB3 adaptors and the residual faces is one frame per (agent) step.
+
+    ``VecVideoRecorder`` and ``RecordVideo`` play the frames they take, one per step, at
+    ``metadata["render_fps"]``; a residual step lasts ``action_repeat`` env steps.
+    """
+    pytest.importorskip("moviepy")
+    from moviepy import VideoFileClip
+
+    from agents.residual import ResidualWrapper
+    from agents.residual_vec import ResidualVecEnv
+    from puma_impedance_env.sb3_vec_env import PumaSB3VecEnv
+
+    steps, repeat = 200, 5  # env steps of the recording; action_repeat of the residual faces
+    folder = tmp_path / "videos"
+    if form == "residual_wrapper":
+        from gymnasium.wrappers import RecordVideo
+
+        inner = gym.make(ENV_ID, render_mode="rgb_array", max_episode_steps=steps)
+        env = ResidualWrapper(inner, action_repeat=repeat)
+        assert env.metadata["render_fps"] == 200 and inner.metadata["render_fps"] == 1000
+        env = RecordVideo(env, str(folder), episode_trigger=lambda episode: episode == 0, disable_logger=True)
+        env.reset(seed=0)
+        done = False
+        while not done:
+            _, _, terminated, truncated, _ = env.step(np.zeros(6, np.float32))
+            done = terminated or truncated
+        env.close()
+    else:
+        from stable_baselines3.common.vec_env import VecVideoRecorder
+
+        if form == "sb3":
+            venv, agent_steps, fps = PumaSB3VecEnv(1, seed=0, render_mode="rgb_array"), steps, 1000
+        else:
+            venv, agent_steps, fps = ResidualVecEnv(1, seed=0, action_repeat=repeat, render_mode="rgb_array"), steps // repeat, 200
+        assert venv.metadata["render_fps"] == fps
+        env = VecVideoRecorder(venv, str(folder), record_video_trigger=lambda step: step == 0, video_length=agent_steps)
+        env.reset()
+        for _ in range(agent_steps + 1):
+            env.step(np.zeros((1, 6), np.float32))
+        env.close()
+    (video,) = folder.glob("*.mp4")
+    with VideoFileClip(str(video)) as clip:
+        assert abs(clip.duration - steps * 1e-3) <= 0.05 * steps * 1e-3, clip.duration
