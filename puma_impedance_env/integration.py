@@ -418,6 +418,7 @@ def reference_trajectory(
     rtol: float = 1e-10,
     atol: float = 1e-12,
     method: str = "DOP853",
+    max_speed_and_current: float = 1e4,
 ) -> np.ndarray:
     """Tight reference solution with SciPy's ``solve_ivp`` and the same held voltages.
 
@@ -428,7 +429,10 @@ def reference_trajectory(
     :param state0: initial ``[q, q', Ia]`` (18,).
     :param voltages: applied (saturated) voltages, shape (T, 6) (V).
     :param dt: control period (s).
+    :param max_speed_and_current: a joint speed (rad/s) or current (A) beyond this ends the
+        solution with an error: a diverging model would otherwise take ever smaller steps.
     :returns: states at the period boundaries, shape (T + 1, 18).
+    :raises RuntimeError: if the solver fails or the solution diverges.
     """
     from scipy.integrate import solve_ivp
 
@@ -441,5 +445,10 @@ def reference_trajectory(
         if not sol.success:  # pragma: no cover
             raise RuntimeError(f"reference solver failed at period {n}: {sol.message}")
         y = sol.y[:, -1]
+        if not np.abs(y[6:]).max() <= max_speed_and_current:  # (NaN included)
+            raise RuntimeError(
+                f"reference solution diverges at period {n}: |q'| or |Ia| = {np.abs(y[6:]).max():.3g} "
+                f"> {max_speed_and_current:g}"
+            )
         out[n + 1] = y
     return out

@@ -27,8 +27,10 @@ def test_continuous_model_conserves_energy(recorded_voltages):
     plant.reset(y0[:6])
     stored0 = plant.stored_energy()
     z = np.concatenate([y0, np.zeros(3)])
-    for u in recorded_voltages[:n]:
+    for k, u in enumerate(recorded_voltages[:n]):
         z = solve_ivp(rhs, (0.0, 1e-3), z, args=(u,), method="DOP853", rtol=1e-10, atol=1e-12).y[:, -1]
+        # a diverging model (a wrong sign) fails here at once instead of taking ever smaller steps
+        assert np.abs(z[6:18]).max() < 1e4, f"the model diverges at period {k}"
     plant.reset(z[:6], z[6:12], z[12:18])
     assert plant.force > 0, "the run should end in contact with the wall"
     e_in, copper, friction = z[18:]

@@ -213,6 +213,24 @@ def test_penetration_and_speed_bounds_terminate():
     assert terminated and "speed" in info["termination_reason"]
 
 
+def test_speed_bound_counts_every_joint():
+    """The speed termination is on ``||q'||`` over all six joints: spinning the wrist alone (motor 6) trips it.
+
+    The norm is taken here with NumPy from the observed joint speeds; the env must end the episode
+    at the first step where it exceeds the bound, and not before.
+    """
+    env = gym.make("PumaImpedance-v0", max_joint_velocity=2.0)
+    env.reset(seed=0)
+    for _ in range(100):
+        _, _, terminated, _, info = env.step(np.array([0.0, 0.0, 0.0, 0.0, 0.0, 60.0]))
+        speed = float(np.linalg.norm(info["dq"]))
+        assert terminated == (speed > 2.0), (speed, info["termination_reason"])
+        if terminated:
+            break
+    assert terminated and "speed" in info["termination_reason"]
+    assert np.linalg.norm(info["dq"][:5]) < 1.0  # the wrist's joint 6 carries the speed
+
+
 def test_time_limit_truncates():
     env = gym.make("PumaImpedance-v0", max_episode_steps=5)
     env.reset(seed=0)
@@ -281,6 +299,48 @@ def test_randomization_changes_the_plant_not_the_nominal_model():
     assert info["plant_parameters"]["wall"]["stiffness"] == actual.wall.stiffness
     env.reset(seed=4)
     assert env.unwrapped.plant_parameters.wall.stiffness != actual.wall.stiffness
+
+
+def test_randomization_draws_cover_the_documented_ranges():
+    """Over 60 seeded resets every randomized parameter stays in, and spans, the range the docs give.
+
+    Motor ``R``, ``L`` and ``Km = Kb`` +-30 %, link masses +-20 %, wall 2,000-20,000 N/m and
+    0.55 +- 0.02 m (``docs/robustness/robustness.md``): each drawn factor is read off the
+    episode's plant against the nominal one.
+    """
+    env = gym.make("PumaImpedance-v0", randomization=True)
+    nominal = MotorParameters()
+    draws: dict[str, list] = {"R": [], "L": [], "Km": [], "Kb": [], "link_mass": [], "wall_stiffness": [], "wall_position": []}
+    for seed in range(60):
+        env.reset(seed=seed)
+        plant = env.unwrapped.plant_parameters
+        for name in ("R", "L", "Km", "Kb"):
+            draws[name].extend(getattr(plant.motor, name) / getattr(nominal, name))
+        draws["link_mass"].extend(plant.link_mass_scale)
+        draws["wall_stiffness"].append(plant.wall.stiffness)
+        draws["wall_position"].append(plant.wall.position)
+    ranges = {"R": (0.7, 1.3), "L": (0.7, 1.3), "Km": (0.7, 1.3), "Kb": (0.7, 1.3), "link_mass": (0.8, 1.2),
+              "wall_stiffness": (2000.0, 20000.0), "wall_position": (0.53, 0.57)}  # fmt: skip
+    for name, (low, high) in ranges.items():
+        values = np.asarray(draws[name])
+        margin = 0.1 * (high - low)
+        assert low - 1e-12 <= values.min() <= low + margin, (name, values.min())
+        assert high - margin <= values.max() <= high + 1e-12, (name, values.max())
+    np.testing.assert_array_equal(draws["Km"], draws["Kb"])  # one magnet: the same factor
+
+
+def test_default_sensor_noise_levels_are_the_documented_ones():
+    """``sensor_noise=True``: zero-mean noise of 0.02 A on the currents and 1 N on the force (docs/physics.md)."""
+    env = gym.make("PumaImpedance-v0", sensor_noise=True)
+    env.reset(seed=0)
+    current, force = [], []
+    for _ in range(500):
+        _, _, _, _, info = env.step(np.full(6, 5.0))
+        current.append(info["current"] - info["current_true"])
+        force.append(info["f_ext"] - info["f_ext_true"])
+    assert np.std(current) == pytest.approx(0.02, rel=0.05)
+    assert np.std(force) == pytest.approx(1.0, rel=0.05)
+    assert abs(np.mean(current)) < 0.002 and abs(np.mean(force)) < 0.1
 
 
 def test_link_mass_randomization_changes_the_dynamics():

@@ -148,3 +148,58 @@ def test_stiff_wall_energy_account_balances() -> None:
         obs, *_, info = env.step(controller.predict(obs)[0])
     energy = info["energy"]
     assert abs(energy["residual"]) < 5e-5 * energy["electrical_input"]
+
+
+def test_contact_substeps_weigh_every_joint_of_a_tip_off_the_wrist_centre() -> None:
+    """The rule's ``S = sum_j J_xj^2 / A_j`` runs over all six joints, the wrist's too.
+
+    With a tool offset on the last link the wrist joints move the tip along x.  ``S`` is taken here
+    from Pinocchio's frame Jacobian and ``A_j = Jm / r^2`` of the raw motor fields; the wall
+    stiffness is chosen so that the module doc's rule asks for just over 16 sub-steps (32),
+    while ``S`` without the wrist joints would give 16.
+    """
+    import gymnasium as gym
+
+    from puma_impedance_env import MotorParameters
+    from puma_impedance_env.arm import PUMA560_LINKS, DHLink
+    from puma_impedance_env.integration import CONTACT_PHASE
+    from puma_impedance_env.vector_env import PumaImpedanceVectorEnv
+
+    last = PUMA560_LINKS[-1]
+    links = PUMA560_LINKS[:-1] + (DHLink(0.06, 0.01, 0.0, last.mass, last.com, last.inertia),)
+    probe = gym.make("PumaImpedance-v0", links=links, wall_position=0.3)
+    probe.reset(seed=0)
+    plant = probe.unwrapped.plant
+    model = plant.model.copy()
+    jx = pin.computeFrameJacobian(model, model.createData(), plant.q.copy(), probe.unwrapped.arm.ee_frame_id,
+                                  pin.LOCAL_WORLD_ALIGNED)[0]  # fmt: skip
+    motor = MotorParameters()
+    inverse_armature = motor.r**2 / motor.Jm
+    S = float(np.sum(jx**2 * inverse_armature))
+    S_arm = float(np.sum(jx[:3] ** 2 * inverse_armature[:3]))
+    stiffness = (16 * 1.005 * CONTACT_PHASE / DT) ** 2 / S  # the rule's need, dt sqrt(k S) / CONTACT_PHASE, is 16.08
+    assert DT * np.sqrt(stiffness * S_arm) / CONTACT_PHASE < 16  # (the wrist joints matter here)
+    kwargs = dict(links=links, wall_position=0.3, wall_stiffness=stiffness)
+    env = gym.make("PumaImpedance-v0", **kwargs)
+    env.reset(seed=0)
+    assert env.unwrapped.plant.penetration > 0 and env.unwrapped.plant.contact_substeps() == 32
+    vector = PumaImpedanceVectorEnv(2, **kwargs)
+    vector.reset(seed=0)
+    assert vector.plant.substep_counts().tolist() == [32, 32]
+
+
+def test_reference_solver_stops_on_a_diverging_model(recorded_voltages):
+    """A wrong model (back-EMF feeding the current instead of braking it) ends the reference with an error."""
+    plant = ElectromechanicalPlant(PumaArm(), PlantParameters(), DT)
+    right = plant.derivative
+
+    def wrong(y, u):
+        dy = right(y, u)
+        motor = plant.parameters.motor  # (3): L Ia' = u - R Ia - Kb r^-1 q'; here + Kb r^-1 q'
+        dy[12:] += 2.0 * motor.Kb / motor.r * y[6:12] / motor.L
+        return dy
+
+    plant.derivative = wrong
+    y0 = np.concatenate([PAPER_INITIAL_JOINT_POSITIONS, np.zeros(12)])
+    with pytest.raises(RuntimeError, match="diverges"):
+        reference_trajectory(plant, y0, recorded_voltages, DT, rtol=1e-10, atol=1e-12)

@@ -201,6 +201,26 @@ def test_energy_account_matches():
         _assert_info_equal(batched.step(actions)[4], reference.step(actions)[4], "energy")
 
 
+def test_speed_bound_counts_every_joint_in_the_batched_kernel():
+    """The batched kernel's speed termination is on ``||q'||`` over all six joints (the wrist alone trips it).
+
+    Sub-env 0 spins motor 6 only, sub-env 1 is left at 0 V; each must end exactly at the first
+    step where the NumPy norm of its observed joint speeds exceeds the bound.
+    """
+    env = gym.make_vec(ENV_ID, 2, vectorization_mode="vector_entry_point", max_joint_velocity=2.0)
+    env.reset(seed=0)
+    action = np.zeros((2, 6), dtype=np.float32)
+    action[0, 5] = 60.0
+    for _ in range(100):
+        _, _, terminated, _, info = env.step(action)
+        speed = np.linalg.norm(info["dq"], axis=1)
+        np.testing.assert_array_equal(terminated, speed > 2.0, err_msg=str(speed))
+        if terminated[0]:
+            break
+    assert terminated[0] and not terminated[1] and "speed" in info["termination_reason"][0]
+    assert np.linalg.norm(info["dq"][0, :5]) < 1.0  # the wrist's joint 6 carries the speed
+
+
 def test_make_vec_returns_the_batched_env():
     env = gym.make_vec(ENV_ID, num_envs=4)  # the vector entry point is the default mode
     assert isinstance(env, PumaImpedanceVectorEnv) and env.num_envs == 4
