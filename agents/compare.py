@@ -420,11 +420,33 @@ PARTIAL = ".partial"
 study (same grid) reuses them, so an interruption costs only the jobs that were running."""
 
 
+def code_fingerprint() -> str:
+    """A digest of what a job's result depends on besides the job: the project's source files
+    (``puma_impedance_env``, ``controllers``, ``agents``) and the versions of the numerical libraries."""
+    import hashlib
+    from importlib.metadata import PackageNotFoundError, version
+
+    digest = hashlib.sha256()
+    root = Path(__file__).resolve().parent.parent
+    for package in ("puma_impedance_env", "controllers", "agents"):
+        for path in sorted((root / package).rglob("*.py")):
+            digest.update(str(path.relative_to(root)).encode())
+            digest.update(path.read_bytes())
+    for name in ("numpy", "scipy", "pin", "torch", "stable-baselines3", "gymnasium"):
+        try:
+            digest.update(f"{name}={version(name)}".encode())
+        except PackageNotFoundError:
+            digest.update(f"{name}=absent".encode())
+    return digest.hexdigest()
+
+
 class _JobStore:
-    """Finished jobs' results under ``out/.partial/<name>.pkl``, each with the job it answers (reused only if equal)."""
+    """Finished jobs' results under ``out/.partial/<name>.pkl``, each with the job it answers and the code that
+    answered it (:func:`code_fingerprint`): reused only if both are equal."""
 
     def __init__(self, folder: Path) -> None:
         self.folder = folder
+        self.fingerprint = code_fingerprint()
 
     def load(self, job: Job) -> dict[str, Any] | None:
         import pickle
@@ -433,17 +455,17 @@ class _JobStore:
         if not path.exists():
             return None
         try:
-            stored_job, result = pickle.loads(path.read_bytes())
-        except Exception:  # (a file cut by the interruption: run the job again)
+            stored_job, fingerprint, result = pickle.loads(path.read_bytes())
+        except Exception:  # (a file cut by the interruption, or of an older layout: run the job again)
             return None
-        return result if stored_job == job else None
+        return result if stored_job == job and fingerprint == self.fingerprint else None
 
     def save(self, job: Job, result: dict[str, Any]) -> None:
         import pickle
 
         self.folder.mkdir(parents=True, exist_ok=True)
         tmp = self.folder / f"{job.name}.pkl.tmp"
-        tmp.write_bytes(pickle.dumps((job, result)))
+        tmp.write_bytes(pickle.dumps((job, self.fingerprint, result)))
         tmp.replace(self.folder / f"{job.name}.pkl")  # (atomic: a file is whole or absent)
 
 
@@ -475,7 +497,7 @@ def _dispatch(config: CompareConfig, jobs: Sequence[Job], log: Callable[[str], N
             root = str(Path(__file__).resolve().parent.parent)
             os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p)
         ray.init(
-            address=config.address,
+            address="local" if config.address is None else config.address,  # (local: a new instance, even beside a running cluster)
             num_cpus=config.num_cpus if config.address is None else None,
             include_dashboard=False,
             logging_level="warning",
@@ -854,7 +876,7 @@ def _plot_curves(config: CompareConfig, results: Sequence[dict[str, Any]], path:
             ax.legend(fontsize=6)
     fig.suptitle("learning curves: mean ± 95 % CI over training seeds (symlog)" + (" against wall clock" if wall_clock else ""))
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    fig.savefig(path, dpi=100, metadata={"Software": None})
 
 
 def _timings(results: Sequence[dict[str, Any]], duration: float) -> dict[str, Any]:

@@ -109,7 +109,8 @@ class TrainConfig:
     :param checkpoint_freq: agent steps between checkpoints (0: none).
     :param tensorboard: log to ``out/tb``.
     :param progress_bar: show SB3's progress bar.
-    :param torch_threads: ``torch.set_num_threads`` (1 is fastest for these small networks).
+    :param torch_threads: ``torch.set_num_threads`` (1 is fastest for these small networks; another
+        count changes the trained weights by rounding, so ``run.json`` records it).
     :param verbose: SB3 verbosity.
     :param overwrite: train into a non-empty ``out`` (removing the previous run's :data:`RUN_OUTPUTS`);
         otherwise a non-empty ``out`` is refused.
@@ -189,6 +190,8 @@ class RunInfo:
     :param n_envs: training envs.
     :param status: ``"running"``, ``"complete"``, ``"interrupted"`` (Ctrl-C) or ``"failed"``.
     :param budget: agent steps asked for.
+    :param torch_threads: torch's threads in training (another count changes the trained weights by
+        rounding: the same seed gives the same model only with the same count).
     """
 
     algo: str
@@ -202,6 +205,7 @@ class RunInfo:
     n_envs: int = 1
     status: str = "complete"
     budget: int | None = None
+    torch_threads: int = 1
 
     def wrapper_kwargs(self) -> dict[str, Any]:
         """Keyword arguments of the residual wrapper / policy."""
@@ -522,6 +526,7 @@ def train(config: TrainConfig) -> TrainResult:
         n_envs=n_envs,
         status="running",
         budget=plan.timesteps,
+        torch_threads=config.torch_threads,
     )
     model: Any = None
     env: Any = None

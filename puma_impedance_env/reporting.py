@@ -123,20 +123,30 @@ def markdown_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _strict(value: Any) -> Any:
-    """``value`` with every non-finite float (an undefined statistic: the spread of one sample, say) as ``None``."""
+def _strict(value: Any, significant: int | None = None) -> Any:
+    """``value`` with every non-finite float (an undefined statistic: the spread of one sample, say) as ``None``,
+    and the finite ones to ``significant`` digits if given."""
     if isinstance(value, float):
-        return value if math.isfinite(value) else None
+        if not math.isfinite(value):
+            return None
+        return value if significant is None else float(f"{value:.{significant}g}")
     if isinstance(value, dict):
-        return {k: _strict(v) for k, v in value.items()}
+        return {k: _strict(v, significant) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_strict(v) for v in value]
+        return [_strict(v, significant) for v in value]
     return value
 
 
-def write_json(path: Path, payload: Any) -> None:
-    """``payload`` as strict JSON (``NaN`` and infinities written as ``null``), indented."""
-    path.write_text(json.dumps(_strict(payload), indent=2, sort_keys=False, allow_nan=False) + "\n")
+def write_json(path: Path, payload: Any, significant: int | None = None) -> None:
+    """``payload`` as strict JSON (``NaN`` and infinities written as ``null``), indented.
+
+    :param significant: round every float to this many significant digits (``None``: all of them).
+        Ten keep a deterministic run's file the same on CPUs whose floating-point kernels (BLAS,
+        SIMD trigonometry) round differently (the reproduction's 4 s episodes move in later digits).
+    """
+    if significant is not None and not 1 <= significant <= 17:
+        raise ValueError(f"significant must be an integer in [1, 17] or None, got {significant!r}")
+    path.write_text(json.dumps(_strict(payload, significant), indent=2, sort_keys=False, allow_nan=False) + "\n")
 
 
 def percentiles(values: Iterable[float], qs: Sequence[float] = (5.0, 50.0, 95.0, 99.0)) -> dict[str, float]:

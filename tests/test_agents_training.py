@@ -60,6 +60,7 @@ def test_short_training_saves_loads_and_evaluates_the_same(tmp_path, algo: str, 
         )
     )
     assert result.model_path.is_file() and (out / "run.json").is_file()
+    assert json.loads((out / "run.json").read_text())["torch_threads"] == 1  # (another count changes the weights)
     assert (out / "checkpoints" / "model_200_steps.zip").is_file()
     assert (out / "best" / "best_model.zip").is_file()
     monitor = next((out / "monitor").glob("*.monitor.csv")).read_text().splitlines()
@@ -169,7 +170,7 @@ def test_compare_through_ray_equals_serial_and_regenerates_identically(tmp_path)
     for name in ("results.json", "table.md", "details.md"):
         assert (out / name).read_bytes() == (tmp_path / "serial" / name).read_bytes(), name
     record = json.loads((out / "runs" / "sac_fs_ff_nominal_s0" / "run.json").read_text())
-    assert record["wall_clock"] is None and record["status"] == "complete"
+    assert record["wall_clock"] is None and record["status"] == "complete" and record["torch_threads"] == 1
     for path in (out / "results.json", *(out / "runs").glob("*/metrics.json")):
         assert b"wall_clock" not in path.read_bytes(), path
     assert "seed" not in entry["summary"]  # (an episode's identifier, not a metric)

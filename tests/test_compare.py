@@ -164,3 +164,22 @@ def test_an_interrupted_study_reuses_its_finished_jobs(tmp_path, monkeypatch):
     changed = [compare.Job(**{**compare.asdict(jobs[0]), "timesteps": jobs[0].timesteps + 1}), *jobs[1:]]
     compare._dispatch(config, changed, log=lambda _: None)  # a different job is not answered by a stored result
     assert ran[-1] == jobs[0].name and len(ran) == 5
+
+
+def test_stored_results_of_an_interrupted_run_are_reused_only_by_the_same_job_and_code(tmp_path) -> None:
+    """``.partial``: a result stored by other code (or for another job) is run again, never mixed in."""
+    job = compare.Job(kind="base", base="fs", algo=None, seed=0, training="nominal", variant="default", timesteps=0,
+                      eval_freq=1, episodes=1, n_envs=1, eval_episodes=1, overrides={})  # fmt: skip
+    store = compare._JobStore(tmp_path)
+    assert store.load(job) is None
+    store.save(job, {"answer": 1})
+    assert compare._JobStore(tmp_path).load(job) == {"answer": 1}  # same job, same code: reused
+    other_job = compare.Job(**{**job.__dict__, "seed": 1})
+    (tmp_path / f"{other_job.name}.pkl").write_bytes((tmp_path / f"{job.name}.pkl").read_bytes())
+    assert store.load(other_job) is None  # a stored result answers its own job only
+    changed = compare._JobStore(tmp_path)
+    changed.fingerprint = "another version of the code"
+    assert changed.load(job) is None
+    assert compare.code_fingerprint() == store.fingerprint  # (deterministic)
+    (tmp_path / f"{job.name}.pkl").write_bytes(b"cut short")
+    assert store.load(job) is None

@@ -311,3 +311,21 @@ def test_written_json_is_strict(tmp_path) -> None:
         raise ValueError(constant)
 
     assert json.loads(path.read_text(), parse_constant=refuse) == {"rho": None, "rows": [1.0, None, None, [2.0, None]], "n": 3}
+
+
+def test_written_json_rounds_to_the_significant_digits_asked(tmp_path) -> None:
+    """``significant=10``: values that differ only in later digits (another CPU's rounding) write the same file."""
+    import json
+
+    from puma_impedance_env.reporting import write_json
+
+    a, b = tmp_path / "a.json", tmp_path / "b.json"
+    x = 0.1234567890123
+    write_json(a, {"x": x, "rows": [x * 1e-9, 7, math.nan]}, significant=10)
+    write_json(b, {"x": x * (1 + 3e-14), "rows": [x * 1e-9 * (1 - 3e-14), 7, math.nan]}, significant=10)
+    assert a.read_bytes() == b.read_bytes()
+    assert json.loads(a.read_text()) == {"x": 0.123456789, "rows": [1.23456789e-10, 7, None]}
+    write_json(a, {"x": x})
+    assert json.loads(a.read_text()) == {"x": x}  # (all digits by default)
+    with pytest.raises(ValueError, match="significant"):
+        write_json(a, {"x": x}, significant=0)

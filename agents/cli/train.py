@@ -64,7 +64,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--tensorboard", action="store_true", help="log to OUT/tb")
     p.add_argument("--no-progress-bar", action="store_true")
     p.add_argument("--torch-threads", type=positive_int, default=TrainConfig.torch_threads,
-                   help="torch threads (default: %(default)s)")
+                   help="torch threads (default: %(default)s); another count changes the trained model by "
+                        "rounding (run.json records it)")
     p.add_argument("--verbose", type=nonnegative_int, default=TrainConfig.verbose, help="SB3 verbosity (default: %(default)s)")
     p.set_defaults(func=run)
 

@@ -75,7 +75,7 @@ def run_jobs(
                 root = str(Path(__file__).resolve().parents[2])
                 os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p)
             ray.init(
-                address=address,
+                address="local" if address is None else address,  # (local: a new instance, even beside a running cluster)
                 num_cpus=num_cpus if address is None else None,
                 include_dashboard=False,
                 logging_level="warning",

@@ -28,6 +28,9 @@ from .options import nonnegative_int, write_outputs
 
 __all__ = ["RUNS", "CLAIMS", "run_reproduction", "verdicts", "add_parser"]
 
+#: significant digits of metrics.json: the same file on CPUs whose kernels round differently (``write_json``)
+JSON_DIGITS = 10
+
 #: the runs of the reproduction: registered controller names (labels from the registry)
 RUNS: tuple[str, ...] = ("voltage", "fs", "fs_no_corrective", "fs_transpose", "fs_ff")
 
@@ -90,7 +93,7 @@ def run_reproduction(out: Path, seed: int = 0, runs: tuple[str, ...] = RUNS, max
                "runs": {name: {"label": CONTROLLERS[name].label, **m} for name, m in metrics.items()},
                "gamma_sensitivity": sensitivity}  # fmt: skip
     payload["verdicts"] = verdicts(metrics, sensitivity) if set(VERDICT_RUNS) <= set(metrics) else []
-    write_json(out / "metrics.json", payload)
+    write_json(out / "metrics.json", payload, significant=JSON_DIGITS)
     (out / "metrics.md").write_text(_table(runs, metrics, context) + _verdict_table(payload["verdicts"]))
     return payload
 
