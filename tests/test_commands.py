@@ -97,6 +97,17 @@ def test_robustness_does_not_depend_on_how_the_chunks_are_spread(tmp_path):
         assert (tmp_path / "serial" / name).read_bytes() == (tmp_path / "ray" / name).read_bytes(), name
 
 
+def test_an_episodes_result_does_not_depend_on_the_width_of_its_chunk():
+    """Seed 1001 alone in its chunk (a study whose episode count leaves one over) and among others: the same row."""
+    from controllers.experiments.robustness import Chunk, run_chunk
+
+    ranges = tuple(sorted({"wall_stiffness": (0.5, 2.0), "resistance": (0.8, 1.2)}.items()))
+    alone = run_chunk(Chunk("fs", True, (1001,), ranges))
+    among = run_chunk(Chunk("fs", True, (1000, 1001, 1002), ranges))
+    assert len(alone) == 1 and alone[0]["seed"] == 1001
+    assert alone[0] == among[1]
+
+
 def test_batched_episodes_equal_single_env_episodes():
     import gymnasium as gym
     import numpy as np

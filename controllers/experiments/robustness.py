@@ -175,14 +175,17 @@ def run_chunk(chunk: Chunk) -> list[dict[str, Any]]:
     from puma_impedance_env import PumaImpedanceVectorEnv
     from puma_impedance_env.evaluation import episode_metrics, reference_positions_batch, run_batched_episodes
 
+    # a batch of one rounds differently from wider ones (NumPy's and BLAS's kernels for a dimension of 1): a lone
+    # episode runs beside a copy of itself, so that no episode's result depends on the width of its chunk
+    seeds = chunk.seeds if len(chunk.seeds) > 1 else chunk.seeds * 2
     venv = PumaImpedanceVectorEnv(
-        len(chunk.seeds),
+        len(seeds),
         autoreset_mode=AutoresetMode.DISABLED,
         randomization=dict(chunk.randomization),
         sensor_noise=chunk.noise,
     )
     controller = make_controller(chunk.controller, venv)
-    records = run_batched_episodes(venv, controller, chunk.seeds)
+    records = run_batched_episodes(venv, controller, seeds)
     references = reference_positions_batch(records)
     nominal = venv.config.nominal_plant
     rows = []
