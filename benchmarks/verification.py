@@ -28,10 +28,9 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import pinocchio as pin
 
 from puma_impedance_env.arm import PAPER_INITIAL_JOINT_POSITIONS, PumaArm
-from puma_impedance_env.integration import reference_trajectory
+from puma_impedance_env.integration import reference_trajectory, replay, tip_positions
 from puma_impedance_env.plant import ElectromechanicalPlant, PlantParameters
 
 DT = 1e-3
@@ -73,37 +72,18 @@ def toolbox_differences(states: int = TOOLBOX_STATES, seed: int = 0) -> dict[str
     return worst
 
 
-def _tip_positions(plant: ElectromechanicalPlant, states: np.ndarray) -> np.ndarray:
-    data = plant.model.createData()
-    out = np.empty((len(states), 3))
-    for k, y in enumerate(states):
-        pin.framesForwardKinematics(plant.model, data, y[:6])
-        out[k] = data.oMf[plant.ee_frame].translation
-    return out
-
-
-def _replay(substeps: int, voltages: np.ndarray) -> tuple[ElectromechanicalPlant, np.ndarray]:
-    plant = ElectromechanicalPlant(PumaArm(), PlantParameters(), DT, substeps=substeps)
-    plant.reset(np.array(PAPER_INITIAL_JOINT_POSITIONS))
-    out = np.empty((len(voltages) + 1, 18))
-    out[0] = plant.state
-    for n, u in enumerate(voltages):
-        plant.step(u)
-        out[n + 1] = plant.state
-    return plant, out
-
-
 def integration_errors(voltages: np.ndarray) -> dict[str, float]:
     """The fast integrator against DOP853 on the recorded voltages."""
     plant = ElectromechanicalPlant(PumaArm(), PlantParameters(), DT)
     y0 = np.concatenate([PAPER_INITIAL_JOINT_POSITIONS, np.zeros(12)])
     reference = reference_trajectory(plant, y0, voltages, DT, rtol=1e-10, atol=1e-12)
-    ref_tip = _tip_positions(plant, reference)
+    ref_tip = tip_positions(plant, reference)
     out: dict[str, float] = {"steps": len(voltages)}
     joint_errors = []
     for substeps in (1, 2):
-        fast_plant, fast = _replay(substeps, voltages)
-        out[f"tip_error_max_m_substeps_{substeps}"] = float(np.linalg.norm(_tip_positions(fast_plant, fast) - ref_tip, axis=1).max())
+        fast_plant = ElectromechanicalPlant(PumaArm(), PlantParameters(), DT, substeps=substeps)
+        fast = replay(fast_plant, PAPER_INITIAL_JOINT_POSITIONS, voltages)
+        out[f"tip_error_max_m_substeps_{substeps}"] = float(np.linalg.norm(tip_positions(fast_plant, fast) - ref_tip, axis=1).max())
         joint_errors.append(float(np.abs(fast[: CONVERGENCE_STEPS + 1, :6] - reference[: CONVERGENCE_STEPS + 1, :6]).max()))
     out["joint_error_max_rad_first_second_substeps_1"], out["joint_error_max_rad_first_second_substeps_2"] = joint_errors
     out["convergence_ratio_h_over_h2"] = joint_errors[0] / joint_errors[1]

@@ -81,6 +81,8 @@ __all__ = [
     "circuit_coefficients",
     "period_coefficients",
     "reference_trajectory",
+    "replay",
+    "tip_positions",
 ]
 
 #: Names of the 6-vectors in the work vector, in order: state ``q0, v0, I0``, held
@@ -451,4 +453,31 @@ def reference_trajectory(
                 f"> {max_speed_and_current:g}"
             )
         out[n + 1] = y
+    return out
+
+
+def replay(plant: "ElectromechanicalPlant", q0: np.ndarray, voltages: np.ndarray) -> np.ndarray:
+    """The plant's own integrator from rest at ``q0`` under held voltages: what :func:`reference_trajectory` checks.
+
+    :param plant: the plant (its state is reset and advanced).
+    :param q0: joint positions at rest (rad), (6,).
+    :param voltages: applied (saturated) voltages, shape (T, 6) (V).
+    :returns: states at the period boundaries, shape (T + 1, 18).
+    """
+    plant.reset(np.asarray(q0, dtype=float))
+    out = np.empty((len(voltages) + 1, 18))
+    out[0] = plant.state
+    for n, u in enumerate(voltages):
+        plant.step(u)
+        out[n + 1] = plant.state
+    return out
+
+
+def tip_positions(plant: "ElectromechanicalPlant", states: np.ndarray) -> np.ndarray:
+    """End-effector positions (m) of states ``[q, q', Ia]`` (T, 18), from Pinocchio's frame placement: (T, 3)."""
+    data = plant.model.createData()
+    out = np.empty((len(states), 3))
+    for k, y in enumerate(states):
+        pin.framesForwardKinematics(plant.model, data, y[:6])
+        out[k] = data.oMf[plant.ee_frame].translation
     return out

@@ -85,15 +85,13 @@ class BatchedVecEnvBase(VecEnv):
         result; ``reset``, ``step`` and ``close`` are refused (use the ``VecEnv``'s own).
         """
         idx = list(self._get_indices(indices))
-        if method_name == "get_state":
-            return [self.venv.get_state(i, *method_args, **method_kwargs) for i in idx]
+        if method_name in ("get_state", "render"):  # per sub-env (PumaImpedanceVectorEnv.call)
+            values = self.venv.call(method_name, *method_args, **method_kwargs)
+            return [values[i] for i in idx]
         if method_name == "set_state":
             for i in idx:
                 self.venv.set_state(*method_args, index=i, **method_kwargs)
             return [None for _ in idx]
-        if method_name == "render":
-            frames = self.venv.render()
-            return [None if frames is None else frames[i] for i in idx]
         if method_name == "get_wrapper_attr":
             return self.get_attr(*method_args, indices=idx)
         method = getattr(self.venv, method_name, None)

@@ -341,14 +341,10 @@ class PumaImpedanceVectorEnv(ConfigParameters, VectorEnv):
             )
         if name in self._BATCH_ONLY:
             raise AttributeError(f"{name!r} is the vector env's own attribute (venv.{name}), not a sub-env's")
-        single = {
-            "spec": lambda: self.single_spec,  # (as a SyncVectorEnv's sub-envs carry it)
-            "observation_space": lambda: self.single_observation_space,
-            "action_space": lambda: self.single_action_space,
-            "metadata": lambda: {k: v for k, v in self.metadata.items() if k != "autoreset_mode"},
-        }.get(name)
-        if single is not None:
-            value = single()
+        if name in ("spec", "observation_space", "action_space"):  # a sub-env's, as a SyncVectorEnv's carry them
+            value = getattr(self, f"single_{name}")
+        elif name == "metadata":
+            value = {k: v for k, v in self.metadata.items() if k != "autoreset_mode"}
         elif name.startswith("_") or not hasattr(self, name):
             raise AttributeError(f"{type(self).__name__} has no sub-env attribute {name!r}")
         else:

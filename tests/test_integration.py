@@ -7,29 +7,10 @@ import pinocchio as pin
 import pytest
 
 from puma_impedance_env.arm import PAPER_INITIAL_JOINT_POSITIONS, PumaArm
-from puma_impedance_env.integration import circuit_coefficients, reference_trajectory
+from puma_impedance_env.integration import circuit_coefficients, reference_trajectory, replay, tip_positions
 from puma_impedance_env.plant import ElectromechanicalPlant, PlantParameters
 
 DT = 1e-3
-
-
-def _tip_positions(plant: ElectromechanicalPlant, states: np.ndarray) -> np.ndarray:
-    data = plant.model.createData()
-    out = np.empty((len(states), 3))
-    for k, y in enumerate(states):
-        pin.framesForwardKinematics(plant.model, data, y[:6])
-        out[k] = data.oMf[plant.ee_frame].translation
-    return out
-
-
-def _simulate(plant: ElectromechanicalPlant, voltages: np.ndarray) -> np.ndarray:
-    plant.reset(np.array(PAPER_INITIAL_JOINT_POSITIONS))
-    out = np.empty((len(voltages) + 1, 18))
-    out[0] = plant.state
-    for n, u in enumerate(voltages):
-        plant.step(u)
-        out[n + 1] = plant.state
-    return out
 
 
 @pytest.fixture(scope="module")
@@ -42,10 +23,10 @@ def reference(recorded_voltages):
 
 def test_end_effector_within_1e5_of_dop853_over_the_4s_scenario(reference, recorded_voltages):
     plant, ref_states = reference
-    fast = _simulate(plant, recorded_voltages)
-    err = np.linalg.norm(_tip_positions(plant, fast) - _tip_positions(plant, ref_states), axis=1)
+    fast = replay(plant, PAPER_INITIAL_JOINT_POSITIONS, recorded_voltages)
+    err = np.linalg.norm(tip_positions(plant, fast) - tip_positions(plant, ref_states), axis=1)
     # the recorded run presses on the wall for most of the time: contact is exercised
-    assert np.mean(_tip_positions(plant, ref_states)[:, 0] > plant.wall.position) > 0.2
+    assert np.mean(tip_positions(plant, ref_states)[:, 0] > plant.wall.position) > 0.2
     assert err.max() < 1e-5, f"max end-effector error {err.max():.3e} m"
 
 
@@ -56,7 +37,7 @@ def test_error_falls_as_h_squared(reference, recorded_voltages):
     errors = []
     for substeps in (1, 2):
         plant = ElectromechanicalPlant(PumaArm(), PlantParameters(), DT, substeps=substeps)
-        fast = _simulate(plant, recorded_voltages[:n])
+        fast = replay(plant, PAPER_INITIAL_JOINT_POSITIONS, recorded_voltages[:n])
         errors.append(np.abs(fast[:, :6] - ref_states[: n + 1, :6]).max())
     ratio = errors[0] / errors[1]
     assert 3.0 < ratio < 5.5, f"error ratio {ratio:.2f} for h -> h/2 (errors {errors})"
