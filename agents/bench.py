@@ -36,7 +36,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from controllers.experiments.options import check_writable_file, positive_float, positive_int
+from controllers.experiments.options import check_writable_file, output_path, positive_float, positive_int
 from controllers.experiments.robustness import DEFAULT_CHUNK
 
 __all__ = ["add_parser", "run", "run_bench", "TARGETS"]
@@ -119,8 +119,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "(--quick, --num-envs) their 'met' column does not apply; nor does that of the whole-job targets "
         f"({', '.join(WORKLOAD_TARGETS)}) under --quick, whose jobs are shortened.",
     )
-    p.add_argument("--json", default=None, metavar="PATH", help="write the results to this JSON file")
-    p.add_argument("--plot", default=None, metavar="PATH", help="save a plot of cost per env-step against N")
+    p.add_argument("--json", type=output_path, default=None, metavar="PATH", help="write the results to this JSON file")
+    p.add_argument("--plot", type=output_path, default=None, metavar="PATH", help="save a plot of cost per env-step against N")
+    p.add_argument("--overwrite", action="store_true", help="replace the files --json and --plot name if they exist")
     p.add_argument("--quick", action="store_true",
                    help=f"the short preset: {QUICK_REPEATS} repeats of {QUICK_BLOCK_SECONDS:g} s blocks, "
                    f"N = {sizes(QUICK_NUM_ENVS)} (the batched targets then do not apply)")  # fmt: skip
@@ -137,8 +138,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    check_writable_file(args.json, "--json")
-    check_writable_file(args.plot, "--plot")
+    check_writable_file(args.json, "--json", args.overwrite)
+    check_writable_file(args.plot, "--plot", args.overwrite)
     result = run_bench(
         num_envs=args.num_envs or (QUICK_NUM_ENVS if args.quick else DEFAULT_NUM_ENVS),
         repeats=args.repeats or (QUICK_REPEATS if args.quick else DEFAULT_REPEATS),

@@ -58,7 +58,14 @@ import numpy as np
 
 from puma_impedance_env.reporting import Estimate, mean_ci
 
-from .envs import CONDITION_SPECS, CONDITIONS, HELD_OUT_CONDITIONS, STOCHASTIC_CONDITIONS, TRAINING_CONDITIONS
+from .envs import (
+    CONDITION_SPECS,
+    CONDITIONS,
+    HELD_OUT_CONDITIONS,
+    MAX_TRAINING_SEED,
+    STOCHASTIC_CONDITIONS,
+    TRAINING_CONDITIONS,
+)
 from .evaluation import TABLE_METRICS, evaluate_episodes, jsonable, markdown_table, scalar_metrics, summarize
 from .hyperparams import ALGORITHMS
 
@@ -252,8 +259,14 @@ class CompareConfig:
             raise ValueError("compare needs at least one training condition")
         if len(set(self.seeds)) != len(self.seeds):
             raise ValueError(f"training seeds must be distinct, got {self.seeds}")
+        if any(not 0 <= s <= MAX_TRAINING_SEED for s in self.seeds):
+            raise ValueError(f"training seeds must be integers in [0, {MAX_TRAINING_SEED:,}] (apart from the evaluation "
+                             f"seeds), got {self.seeds}")  # fmt: skip
         if self.executor not in ("ray", "serial"):
             raise ValueError(f"executor must be 'ray' or 'serial', got {self.executor!r}")
+        if self.address is not None and (self.executor != "ray" or self.num_cpus is not None):
+            raise ValueError("address (a Ray cluster) goes with executor 'ray' and without num_cpus (the cluster's "
+                             f"CPUs serve), got executor {self.executor!r}, num_cpus {self.num_cpus!r}")  # fmt: skip
         for name in ("timesteps", "eval_freq"):
             table = getattr(self, name)
             if not isinstance(table, dict):  # one number for every algorithm
@@ -395,6 +408,8 @@ def run_job(job: Job) -> dict[str, Any]:
                 progress_bar=False,
             )
         )
+        if run.info.status != "complete":  # (Ctrl-C in a serial study: the job is not finished, nor stored)
+            raise KeyboardInterrupt
         result["learning_curve"] = {"timesteps": run.eval_timesteps.tolist(), "returns": run.eval_returns.tolist()}
         model = algorithm_class(job.algo).load(str(run.model_path), device="cpu")
         kwargs = run.info.wrapper_kwargs()
@@ -492,6 +507,10 @@ def _dispatch(config: CompareConfig, jobs: Sequence[Job], log: Callable[[str], N
         raise ValueError("compare through Ray needs ray: pip install 'puma-impedance[rl]' (or use --executor serial)") from exc
     started_here = not ray.is_initialized()
     if started_here:
+        if config.address is not None:
+            from controllers.experiments.jobs import check_ray_address
+
+            check_ray_address(config.address)
         if config.address is None:
             # local workers import this checkout even when it is not installed
             root = str(Path(__file__).resolve().parent.parent)
@@ -656,26 +675,34 @@ def verdicts(summary: dict[str, Any], curves: dict[str, Any]) -> dict[str, dict[
                 p for p in learned if p.split(":")[-1] != "smooth" and _below_zero(summary, p, condition, "difference_to_fs_ff", "rms_error_target")
             ]
         everywhere = [p for p in beats["nominal"] if all(p in beats[c] for c in HELD_OUT_CONDITIONS)]
-        smooth_enough = []
+        # roughness against the policy's own base (FS with feedforward for pure RL), on every condition it beats on
+        roughness: dict[str, dict[str, float]] = {}
         for p in everywhere:
-            ratio = _mean(summary, p, "nominal", "mean_voltage_step") / _mean(summary, strongest, "nominal", "mean_voltage_step")
-            if ratio <= ROUGHNESS_FACTOR:
-                smooth_enough.append(p)
+            base = f"base:{p.split(':')[1]}" if f"base:{p.split(':')[1]}" in summary else strongest
+            roughness[p] = {
+                c: _mean(summary, p, c, "mean_voltage_step") / _mean(summary, base, c, "mean_voltage_step")
+                for c in ("nominal", *HELD_OUT_CONDITIONS)
+            }
+        smooth_enough = [p for p in everywhere if max(roughness[p].values()) <= ROUGHNESS_FACTOR]
         best = min(learned, key=lambda p: _mean(summary, p, "nominal", "rms_error_target")) if learned else None
         evidence = {
             "fs_ff_rms_error_target_mm": {c: 1e3 * _mean(summary, strongest, c, "rms_error_target") for c in ("nominal", *HELD_OUT_CONDITIONS)},
             "beat_fs_ff_per_condition": beats,
             "best_nominal": best,
             "best_nominal_rms_error_target_mm": None if best is None else 1e3 * _mean(summary, best, "nominal", "rms_error_target"),
+            "roughness_to_base": roughness,
             "goal_met_by": smooth_enough,
         }
         if smooth_enough:
             answer = (f"yes: {len(smooth_enough)} learned configuration(s) beat FS with feedforward on RMS ||x - x_t|| "
                       f"nominal and on every held-out condition (95 % CI of the paired difference below 0), with "
-                      f"voltages at most {ROUGHNESS_FACTOR:g}x as rough: {', '.join(smooth_enough)}")  # fmt: skip
+                      f"voltages at most {ROUGHNESS_FACTOR:g}x as rough as their base's on each: "
+                      f"{', '.join(smooth_enough)}")  # fmt: skip
         elif everywhere:
+            worst = {p: max(roughness[p], key=roughness[p].get) for p in everywhere}
             answer = (f"partly: {', '.join(everywhere)} beat FS with feedforward nominal and held out, but with "
-                      f"voltages more than {ROUGHNESS_FACTOR:g}x as rough")  # fmt: skip
+                      f"voltages more than {ROUGHNESS_FACTOR:g}x as rough as their base's on some condition ("
+                      + ", ".join(f"{p}: {roughness[p][c]:.2f}x on {c}" for p, c in worst.items()) + ")")  # fmt: skip
         elif beats["nominal"]:
             answer = (f"nominal only: {len(beats['nominal'])} configuration(s) beat FS with feedforward on the nominal "
                       "plant, none on every held-out condition")  # fmt: skip

@@ -66,8 +66,9 @@ def policy_factory(spec: str, base: str | None = None, algo: str | None = None) 
     :param algo: for a model without ``run.json`` (trained by the RL Zoo): its algorithm.
     """
     if spec in CONTROLLERS:
-        if base is not None:
-            raise ValueError("--base applies to a trained model, not to a classical controller")
+        if base is not None or algo is not None:
+            raise ValueError(f"--{'base' if base is not None else 'algo'} applies to a trained model, not to a "
+                             "classical controller")  # fmt: skip
         return spec, lambda env: make_controller(spec, env)
     path = Path(spec)
     if path.suffix != ".zip":

@@ -188,6 +188,12 @@ def check_hyperparameters(kwargs: dict[str, Any]) -> dict[str, Any]:
     for key, check in HYPERPARAMETER_CHECKS.items():
         if key in out:
             out[key] = check(key, out[key])
+    if "action_noise" in out and out["action_noise"] is not None:
+        from stable_baselines3.common.noise import ActionNoise
+
+        if not isinstance(out["action_noise"], ActionNoise):
+            raise ValueError(f"hyperparameter action_noise must be an SB3 ActionNoise, got {out['action_noise']!r}: in "
+                             "a file give noise_type ('normal' or 'ornstein-uhlenbeck') and noise_std, as the RL Zoo does")  # fmt: skip
     return out
 
 
@@ -229,11 +235,17 @@ class ZooHyperparams:
             raise ValueError(f"hyperparameter key(s) {bad} are not supported by puma-impedance train")
         if "n_timesteps" not in params or "policy" not in params:
             raise ValueError("hyperparameters must give n_timesteps and policy")
-        n_timesteps = int(float(params.pop("n_timesteps")))
+        n_timesteps = params.pop("n_timesteps")
+        if isinstance(n_timesteps, str):  # (YAML reads 1e4 without a dot as a string; the Zoo writes !!float 2e5)
+            try:
+                n_timesteps = float(n_timesteps)
+            except ValueError:
+                pass
+        n_timesteps = _number(1, 1e10, integer=True)("n_timesteps", n_timesteps)
         policy = params.pop("policy")
         if isinstance(policy, str) and "." in policy:
             policy = import_by_name(policy)
-        n_envs = int(params.pop("n_envs", 1))
+        n_envs = _number(1, 4096, integer=True)("n_envs", params.pop("n_envs", 1))
         wrapper_kwargs = cls._wrapper_kwargs(params.pop("env_wrapper", None))
         monitor = params.pop("monitor_kwargs", {})
         monitor_kwargs = _literal_call(monitor, "monitor_kwargs") if isinstance(monitor, str) else dict(monitor)
@@ -260,7 +272,7 @@ class ZooHyperparams:
         import numpy as np
         from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
 
-        std = float(0.1 if noise_std is None else noise_std)
+        std = _number(0.0, 1e6)("noise_std", 0.1 if noise_std is None else noise_std)
         classes = {"normal": NormalActionNoise, "ornstein-uhlenbeck": OrnsteinUhlenbeckActionNoise}
         if noise_type not in classes:
             raise ValueError(f"noise_type must be one of {sorted(classes)}, got {noise_type!r}")
@@ -277,6 +289,8 @@ def load_hyperparams(algo: str, path: str | Path | None = None, env_id: str = EN
     if algo not in ALGORITHMS:
         raise ValueError(f"algo must be one of {ALGORITHMS}, got {algo!r}")
     file = Path(path) if path is not None else HYPERPARAMS_DIR / f"{algo}.yml"
+    if file.is_dir():
+        raise ValueError(f"hyperparameter file {file} is a folder, not a YAML file")
     if not file.is_file():
         raise ValueError(f"hyperparameter file not found: {file}")
     try:

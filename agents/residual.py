@@ -119,15 +119,20 @@ class ResidualAction:
             raise ValueError(f"residual action must be finite, got {a.tolist()}")
         return np.clip(a, -1.0, 1.0)
 
-    def command(self, base_voltage: np.ndarray | None, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(executed float32 voltages, saturated flags)`` for a checked action (or a batch: (N, 6) each).
+    def command(
+        self, base_voltage: np.ndarray | None, action: np.ndarray, clip: bool = True
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(float32 voltages, saturated flags)`` for a checked action (or a batch: (N, 6) each).
 
         ``saturated`` flags the motors whose ``base + scale * a`` exceeded the rail (the
         amplifier's saturation, as the env reports it for a bare controller).
+
+        :param clip: return the executed voltages, clipped to the rail (default); ``False``
+            returns the requested ``base + scale * a`` itself, for the env to clip and flag.
         """
         raw = self.scale * action if base_voltage is None else np.asarray(base_voltage, np.float64) + self.scale * action
         clipped = np.clip(raw, -self.v_max, self.v_max)
-        return clipped.astype(np.float32), clipped != raw
+        return (clipped if clip else raw).astype(np.float32), clipped != raw
 
 
 class ResidualRule:
@@ -228,12 +233,13 @@ class ResidualRule:
         self.steps[:] = 0
         return a
 
-    def command(self, observation: np.ndarray, active: np.ndarray | None = None) -> np.ndarray:
+    def command(self, observation: np.ndarray, active: np.ndarray | None = None, clip: bool = True) -> np.ndarray:
         """The voltages of one env step, float32 (N, 6): ``clip(base(obs) + scale * a)``; the base is called once.
 
         :param observation: the envs' observations (N, 67).
         :param active: bool (N,): the envs that take this step (``None``: all); the others
             keep their applied base command and saturation flags.
+        :param clip: as for :meth:`ResidualAction.command`.
         """
         base = None
         if self.base is not None:
@@ -242,7 +248,7 @@ class ResidualRule:
             )
             base = np.asarray(base, dtype=np.float64).reshape(self.num_envs, 6)
         self.starts[:] = False
-        command, saturated = self.mapping.command(base, self.action)
+        command, saturated = self.mapping.command(base, self.action, clip)
         applied = np.zeros((self.num_envs, 6)) if base is None else base
         if active is None:
             self.applied[:] = applied
@@ -470,9 +476,11 @@ class ResidualPolicy:
     runs every call, on that call's observation; every ``action_repeat`` calls of an
     episode the agent sees the :class:`~agents.observation.AgentObservation` (with the
     base command of the previous call, zeros at an episode's first call) and picks a new
-    residual, held in between.  The voltages are those :class:`ResidualWrapper` would
-    execute, so ``run_episode(env, ResidualPolicy(...))`` reproduces a wrapped rollout step
-    for step.
+    residual, held in between.  It returns the requested ``base + scale * a`` unclipped, as
+    the classical controllers do: the env's amplifier clips it to the rail and reports
+    ``info["saturated"]``, so the executed voltages are those :class:`ResidualWrapper`
+    would execute and ``run_episode(env, ResidualPolicy(...))`` reproduces a wrapped
+    rollout step for step, with the saturation a bare controller's run would show.
 
     On a batched env (``num_envs`` N, taken from the env) ``predict`` takes the N
     observations (N, 67) (with N = 1 also one observation (67,), answered in the same
@@ -556,5 +564,5 @@ class ResidualPolicy:
                 raw, _ = self.agent.predict(seen[0] if n == 1 else seen, deterministic=self.deterministic)
             rule.decide(np.asarray(raw).reshape(n, 6), None if deciding.all() else deciding)
         self._count += 1
-        command = rule.command(batch)
+        command = rule.command(batch, clip=False)
         return (command[0] if single else command), state

@@ -15,8 +15,9 @@ A run directory holds:
 * ``tb/`` with ``tensorboard=True``.
 
 :func:`train` checks every setting before it writes anything, and refuses a non-empty run
-directory unless ``overwrite`` (which removes the outputs of the previous run first, so no
-old checkpoint is left beside the new ones).
+directory unless ``overwrite`` and it holds a previous run (its ``run.json``): the previous
+run's outputs are set aside and removed once the new run has started (so no old checkpoint
+is left beside the new ones), or put back if the new run is refused.
 """
 
 from __future__ import annotations
@@ -24,9 +25,11 @@ from __future__ import annotations
 import inspect
 import json
 import multiprocessing
+import os
 import shutil
 import signal
 import sys
+import tempfile
 import threading
 import time
 import warnings
@@ -38,9 +41,10 @@ from typing import Any
 
 import numpy as np
 
+from controllers.experiments.options import MAX_COUNT, MAX_EPISODES
 from puma_impedance_env.config import EnvConfig
 
-from .envs import EVAL_CALLBACK_SEED, condition_kwargs, make_residual_env, SeedCycle
+from .envs import EVAL_CALLBACK_SEED, MAX_TRAINING_SEED, condition_kwargs, make_residual_env, SeedCycle
 from .hyperparams import ALGORITHMS, check_hyperparameters, load_hyperparams
 from .residual import BASE_NAMES, REWARD_TERMS
 
@@ -58,11 +62,14 @@ __all__ = [
     "MAX_ACTION_REPEAT",
 ]
 
-#: what a run directory holds (removed by ``overwrite`` before a new run writes there)
+#: what a run directory holds (replaced by ``overwrite`` once a new run has started)
 RUN_OUTPUTS: tuple[str, ...] = ("run.json", "model.zip", "checkpoints", "best", "eval", "monitor", "tb")
 
 #: the largest ``action_repeat`` of a training run (the agent at 50 Hz; 1 is the env's 1 kHz)
 MAX_ACTION_REPEAT = 20
+#: bounds of a run's counts (beyond them a value is a typo; agent steps up to MAX_COUNT, 1e10: years here)
+MAX_ENVS = 4096
+MAX_THREADS = 1024
 
 #: ways to run several training envs (``TrainConfig.vec_env``).
 VEC_ENVS: tuple[str, ...] = ("batched", "dummy", "subproc")
@@ -112,8 +119,8 @@ class TrainConfig:
     :param torch_threads: ``torch.set_num_threads`` (1 is fastest for these small networks; another
         count changes the trained weights by rounding, so ``run.json`` records it).
     :param verbose: SB3 verbosity.
-    :param overwrite: train into a non-empty ``out`` (removing the previous run's :data:`RUN_OUTPUTS`);
-        otherwise a non-empty ``out`` is refused.
+    :param overwrite: train into the non-empty ``out`` of a previous run (with its ``run.json``), replacing its
+        :data:`RUN_OUTPUTS` once the new run has started; otherwise a non-empty ``out`` is refused.
     """
 
     out: Path
@@ -146,21 +153,18 @@ class TrainConfig:
             raise ValueError(f"base must be one of {BASE_NAMES}, got {self.base!r}")
         if self.vec_env is not None and self.vec_env not in VEC_ENVS:
             raise ValueError(f"vec_env must be one of {VEC_ENVS} or None, got {self.vec_env!r}")
-        for name in ("timesteps", "n_envs", "action_repeat"):
+        for name, maximum in (("timesteps", MAX_COUNT), ("n_envs", MAX_ENVS), ("action_repeat", MAX_ACTION_REPEAT)):
             value = getattr(self, name)
             if value is not None:
-                setattr(self, name, _integer(value, name, 1))
-        if self.action_repeat is not None and self.action_repeat > MAX_ACTION_REPEAT:
-            raise ValueError(f"action_repeat must be an integer in [1, {MAX_ACTION_REPEAT}] (env steps per agent step), "
-                             f"got {self.action_repeat}")  # fmt: skip
+                setattr(self, name, _integer(value, name, 1, maximum))
         rate = self.voltage_rate
         if isinstance(rate, bool) or not isinstance(rate, (int, float, np.floating, np.integer)) or not 0 <= rate < np.inf:
             raise ValueError(f"voltage_rate must be a finite number >= 0 (reward weight), got {rate!r}")
         self.voltage_rate = float(rate)
-        for name in ("eval_freq", "eval_episodes", "torch_threads"):
-            setattr(self, name, _integer(getattr(self, name), name, 1))
-        for name in ("checkpoint_freq", "seed", "verbose"):
-            setattr(self, name, _integer(getattr(self, name), name, 0))
+        for name, maximum in (("eval_freq", MAX_COUNT), ("eval_episodes", MAX_EPISODES), ("torch_threads", MAX_THREADS)):
+            setattr(self, name, _integer(getattr(self, name), name, 1, maximum))
+        for name, maximum in (("checkpoint_freq", MAX_COUNT), ("seed", MAX_TRAINING_SEED), ("verbose", 2)):
+            setattr(self, name, _integer(getattr(self, name), name, 0, maximum))
         if self.scale is not None:
             from .residual import ResidualAction
 
@@ -169,9 +173,9 @@ class TrainConfig:
             raise ValueError(f"overrides must be a dict of hyperparameter names to values, got {self.overrides!r}")
 
 
-def _integer(value: Any, name: str, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+def _integer(value: Any, name: str, minimum: int, maximum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not minimum <= value <= maximum:
+        raise ValueError(f"{name} must be an integer in [{minimum}, {maximum:,}], got {value!r}")
     return int(value)
 
 
@@ -452,6 +456,10 @@ def _plan(config: TrainConfig) -> _Plan:
             raise ValueError(f"vec_env='batched' logs through VecMonitor, which has no {unsupported}: use 'dummy'")
     check_overrides(config.algo, config.overrides)
     algo_kwargs = check_hyperparameters({**hp.algo_kwargs, **config.overrides})
+    frequency = algo_kwargs.get("train_freq")
+    if isinstance(frequency, tuple) and frequency[1] == "episode" and n_envs > 1:
+        raise ValueError(f"hyperparameter train_freq {list(frequency)} counts episodes, which SB3 supports with one "
+                         f"training env only, got n_envs {n_envs}: use [n, 'step']")  # fmt: skip
     if config.tensorboard:
         try:
             import tensorboard  # noqa: F401
@@ -460,30 +468,35 @@ def _plan(config: TrainConfig) -> _Plan:
     return _Plan(hp, wrapper_kwargs, env_kwargs, n_envs, timesteps, vec_env, monitor_kwargs, algo_kwargs)
 
 
-def _prepare_run_dir(out: Path, overwrite: bool) -> bool:
-    """Make ``out`` ready for a new run; returns whether it was created here.
+def _prepare_run_dir(out: Path, overwrite: bool) -> tuple[bool, Path | None]:
+    """Make ``out`` ready for a new run; returns whether it was created here, and where the previous run's
+    outputs were set aside (``overwrite``: inside ``out``, restored by :func:`_discard` if the new run cannot
+    start, removed by :func:`_settle` once it has).
 
-    :raises ValueError: if ``out`` is a file, or a non-empty folder and not ``overwrite``.
+    :raises ValueError: if ``out`` is a file, or a non-empty folder and not ``overwrite``, or (with
+        ``overwrite``) a non-empty folder without a previous run's ``run.json``.
     """
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out} is a file, not a run directory")
     if out.is_dir() and any(out.iterdir()):
         if not overwrite:
             raise ValueError(f"--out {out} is not empty (a previous run?): choose another folder, or --overwrite")
+        if not (out / "run.json").is_file():
+            raise ValueError(f"--out {out} is not empty and holds no run.json: --overwrite replaces only a previous "
+                             "run; choose another folder")  # fmt: skip
+        previous = Path(tempfile.mkdtemp(dir=out, prefix=".previous-run-"))
         for name in RUN_OUTPUTS:
-            target = out / name
-            if target.is_dir():
-                shutil.rmtree(target)
-            elif target.exists():
-                target.unlink()
-        return False
+            if (out / name).exists():
+                os.replace(out / name, previous / name)
+        return False, previous
     created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
-    return created
+    return created, None
 
 
-def _discard(out: Path, created: bool) -> None:
-    """Remove what a run that failed before training wrote (the whole folder if the run created it)."""
+def _discard(out: Path, created: bool, previous: Path | None) -> None:
+    """Remove what a run that failed before training wrote (the whole folder if the run created it), and put the
+    previous run's outputs back."""
     if created:
         shutil.rmtree(out, ignore_errors=True)
         return
@@ -493,6 +506,16 @@ def _discard(out: Path, created: bool) -> None:
             shutil.rmtree(target, ignore_errors=True)
         elif target.exists():
             target.unlink()
+    if previous is not None:
+        for item in previous.iterdir():
+            os.replace(item, out / item.name)
+        previous.rmdir()
+
+
+def _settle(previous: Path | None) -> None:
+    """The new run has started: the previous run's outputs go."""
+    if previous is not None:
+        shutil.rmtree(previous, ignore_errors=True)
 
 
 def train(config: TrainConfig) -> TrainResult:
@@ -512,7 +535,7 @@ def train(config: TrainConfig) -> TrainResult:
 
     plan = _plan(config)
     out = config.out
-    created = _prepare_run_dir(out, config.overwrite)
+    created, previous = _prepare_run_dir(out, config.overwrite)
     torch.set_num_threads(config.torch_threads)
     wrapper_kwargs, env_kwargs, n_envs = plan.wrapper_kwargs, plan.env_kwargs, plan.n_envs
     info = RunInfo(
@@ -569,12 +592,19 @@ def train(config: TrainConfig) -> TrainResult:
             for closable in (env, eval_env):
                 if closable is not None:
                     closable.close()
-            _discard(out, created)
+            _discard(out, created, previous)
             raise ValueError(f"{config.algo.upper()} refused the hyperparameters: {exc}") from exc
         except KeyboardInterrupt:  # a second Ctrl-C before training started: nothing trained to save
-            info.status = "interrupted"
-            info.save(out / "run.json")
+            for closable in (env, eval_env):
+                if closable is not None:
+                    closable.close()
+            if previous is not None:  # (the previous run stays, as it was)
+                _discard(out, created, previous)
+            else:
+                info.status = "interrupted"
+                info.save(out / "run.json")
             raise
+        _settle(previous)
         start = time.perf_counter()
         try:
             if not interrupt.requested:
@@ -642,6 +672,9 @@ def load_run(model_path: str | Path, algo: str | None = None) -> tuple[Any, RunI
         record = folder / "run.json"
         if record.is_file():
             info = RunInfo.read(record)
+            if algo is not None and algo != info.algo:
+                raise ValueError(f"--algo {algo}: {record} records a {info.algo.upper()} run (--algo is for a model "
+                                 "without run.json)")  # fmt: skip
             break
     else:
         if algo is None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import numbers
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Sequence
@@ -150,10 +151,13 @@ def write_json(path: Path, payload: Any, significant: int | None = None) -> None
 
 
 def percentiles(values: Iterable[float], qs: Sequence[float] = (5.0, 50.0, 95.0, 99.0)) -> dict[str, float]:
-    """``{"p5": ..., "p50": ...}``: the sample's percentiles (linear interpolation; ``nan`` for an empty sample)."""
+    """``{"p5": ..., "p50": ...}``: the sample's percentiles (linear interpolation; ``nan`` for an empty sample;
+    non-finite values are an error)."""
     x = np.asarray(list(values), dtype=float)
     if x.size == 0:
         return {f"p{q:g}": math.nan for q in qs}
+    if not np.all(np.isfinite(x)):
+        raise ValueError("percentiles: the sample contains NaN or inf")
     return {f"p{q:g}": float(v) for q, v in zip(qs, np.percentile(x, qs))}
 
 
@@ -195,8 +199,11 @@ def clopper_pearson(k: int, n: int, confidence: float = 0.95) -> Proportion:
     """
     from scipy.stats import beta
 
-    if not (0 <= k <= n) or n < 1:
-        raise ValueError(f"clopper_pearson needs 0 <= k <= n and n >= 1, got k={k}, n={n}")
+    integral = all(isinstance(v, numbers.Integral) and not isinstance(v, bool) for v in (k, n))
+    if not integral or not (0 <= k <= n) or n < 1:
+        raise ValueError(f"clopper_pearson needs integers 0 <= k <= n and n >= 1, got k={k!r}, n={n!r}")
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
     a = 1.0 - confidence
     low = 0.0 if k == 0 else float(beta.ppf(a / 2, k, n - k + 1))
     high = 1.0 if k == n else float(beta.ppf(1 - a / 2, k + 1, n - k))
@@ -204,11 +211,16 @@ def clopper_pearson(k: int, n: int, confidence: float = 0.95) -> Proportion:
 
 
 def rank_correlation(x: Iterable[float], y: Iterable[float]) -> dict[str, float]:
-    """Spearman's rank correlation of two samples, with its two-sided p-value (``nan`` for a constant sample)."""
+    """Spearman's rank correlation of two samples, with its two-sided p-value (``nan`` for a constant sample;
+    non-finite values are an error)."""
     from scipy.stats import spearmanr
 
     a = np.asarray(list(x), dtype=float)
     b = np.asarray(list(y), dtype=float)
+    if a.shape != b.shape or a.ndim != 1:
+        raise ValueError(f"rank_correlation needs two samples of one length, got {a.shape} and {b.shape}")
+    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+        raise ValueError("rank_correlation: a sample contains NaN or inf")
     if a.size < 3 or np.all(a == a[0]) or np.all(b == b[0]):
         return {"rho": math.nan, "p_value": math.nan, "n": int(a.size)}
     result = spearmanr(a, b)

@@ -213,6 +213,9 @@ def test_zero_residual_is_bit_for_bit_the_base_controller(name: str, cls: type) 
     np.testing.assert_array_equal(commands.astype(np.float64), record.voltage)
     np.testing.assert_array_equal(info["x"], record.x[-1])
     np.testing.assert_array_equal(info["saturated"], record.saturated[-1])
+    # the episode's mean ||p - p_t|| over all 4,000 env steps (not over its agent steps)
+    per_step = np.linalg.norm(record.x[:, :3] - record.x_t[:, :3], axis=1)
+    assert info["episode_mean_position_error"] == pytest.approx(per_step.mean(), rel=1e-9)
     # left-to-right float additions, as the wrapper accumulates them (Python >= 3.12's sum() compensates rounding)
     per_agent_step = [functools.reduce(operator.add, (float(r) for r in chunk), 0.0) for chunk in record.reward.reshape(400, 10)]
     assert rewards == per_agent_step
@@ -221,6 +224,9 @@ def test_zero_residual_is_bit_for_bit_the_base_controller(name: str, cls: type) 
     replay = run_episode(policy_env, ResidualPolicy(policy_env, None, name), seed=0)
     np.testing.assert_array_equal(replay.voltage, record.voltage)
     np.testing.assert_array_equal(replay.x, record.x)
+    # the env's amplifier flags the saturation of the requested voltages, as for the bare controller
+    np.testing.assert_array_equal(replay.saturated, record.saturated)
+    assert name == "fs" or record.saturated.mean() > 0.05  # (the voltage law saturates: the flags are exercised)
 
 
 class ScriptedAgent:
@@ -293,6 +299,46 @@ def test_agent_observation_is_scaled_and_clipped() -> None:
     assert shift == pytest.approx(0.5, rel=1e-4)
     assert built[observer.index["force"]][0] == OBSERVATION_CLIP
     np.testing.assert_allclose(built[observer.index["base_voltage"]], 0.5)
+
+
+def test_agent_observation_blocks_from_a_hand_made_observation() -> None:
+    """Every block of the agent observation from an env observation with distinct values in every field, against
+    the module docstring's definitions written out by hand (errors to x_t with the angles wrapped, their rates
+    x_t' - x', the tip's linear velocity, q', the normal force, the currents, sin/cos of the task phase)."""
+    from agents.observation import AGENT_OBSERVATION_SCALES
+    from puma_impedance_env import OBS_INDEX
+
+    env = gym.make(ENV_ID)
+    observer = AgentObservation(env)
+    obs = np.zeros(67)
+    for name, where in OBS_INDEX.items():  # (each field its own values, none equal to another field's)
+        obs[where] = 0.001 * (where.start + np.arange(where.stop - where.start)) + 0.0001 * len(name)
+    obs[OBS_INDEX["time"]] = 0.3
+    x = obs[OBS_INDEX["x"]]
+    x[3:] = [3.1, -3.1, 0.2]
+    obs[OBS_INDEX["x_t"].start + 3 : OBS_INDEX["x_t"].stop] = [-3.1, 3.1, 0.25]  # 2 pi - 0.2 apart: wrapped to -0.083
+    base_v, previous = np.linspace(-30, 30, 6), np.linspace(-0.5, 0.5, 6)
+    built = observer.build(obs, base_v, previous).astype(np.float64)
+    x_t, dx, dx_t = obs[OBS_INDEX["x_t"]], obs[OBS_INDEX["dx"]], obs[OBS_INDEX["dx_t"]]
+    angle = (x_t[3:] - x[3:] + np.pi) % (2 * np.pi) - np.pi
+    phase = 2 * np.pi * 0.3 / env.unwrapped.config.trajectory.period
+    expected = {
+        "position_error": (x_t[:3] - x[:3]) / AGENT_OBSERVATION_SCALES["position_error"],
+        "orientation_error": angle / AGENT_OBSERVATION_SCALES["orientation_error"],
+        "position_error_rate": (dx_t[:3] - dx[:3]) / AGENT_OBSERVATION_SCALES["position_error_rate"],
+        "orientation_error_rate": (dx_t[3:] - dx[3:]) / AGENT_OBSERVATION_SCALES["orientation_error_rate"],
+        "velocity": dx[:3] / AGENT_OBSERVATION_SCALES["velocity"],
+        "joint_velocity": obs[OBS_INDEX["dq"]] / AGENT_OBSERVATION_SCALES["joint_velocity"],
+        "force": obs[OBS_INDEX["f_ext"]][:1] / AGENT_OBSERVATION_SCALES["force"],
+        "current": obs[OBS_INDEX["current"]] / AGENT_OBSERVATION_SCALES["current"],
+        "base_voltage": base_v / 60.0,
+        "previous_action": previous,
+        "phase": [np.sin(phase), np.cos(phase)],
+    }
+    assert sorted(expected) == sorted(observer.index)
+    for name, value in expected.items():
+        np.testing.assert_allclose(built[observer.index[name]], value, rtol=1e-6, atol=1e-7, err_msg=name)
+    assert abs(built[observer.index["orientation_error"]][0] * 0.01 - (2 * np.pi - 6.2)) < 1e-6
 
 
 def test_agent_observation_batch_is_the_single_build_row_by_row() -> None:

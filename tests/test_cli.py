@@ -59,6 +59,25 @@ def _error_line(capsys, argv: list[str], command: str) -> str:
         (["robustness", "--episodes", "1", "--wall-stiffness", "2", "1"], "robustness", "wall_stiffness"),
         (["robustness", "--episodes", "1", "--controllers", "fs,fs"], "robustness", "distinct"),
         (["robustness", "--episodes", "1", "--controllers", ","], "robustness", "controllers"),
+        (["train", "--seed", "4294967296"], "train", "--seed"),
+        (["train", "--seed", "100000"], "train", "99,999"),
+        (["compare", "--seeds", "0,100000", "--quick"], "compare", "99,999"),
+        (["train", "--timesteps", "100000000000000"], "train", "--timesteps"),
+        (["train", "--set", "action_noise=1"], "train", "action_noise"),
+        (["train", "--set", "train_freq=[1, episode]", "--n-envs", "2"], "train", "train_freq"),
+        (["train", "--out", ""], "train", "--out"),
+        (["compare", "--seeds", "0,-1", "--quick"], "compare", "seeds"),
+        (["compare", "--quick", "--executor", "serial", "--address", "127.0.0.1:1"], "compare", "address"),
+        (["robustness", "--episodes", "1", "--workers", "2", "--address", "127.0.0.1:1"], "robustness", "--workers"),
+        (["robustness", "--episodes", "1", "--executor", "serial", "--workers", "2"], "robustness", "--executor"),
+        (["robustness", "--episodes", "1", "--address", "127.0.0.1:1"], "robustness", "--address 127.0.0.1:1"),
+        (["robustness", "--episodes", "1", "--address", "no-port"], "robustness", "host:port"),
+        (["evaluate", "--policy", "fs", "--algo", "sac"], "evaluate", "--algo"),
+        (["evaluate", "--policy", "fs", "--only-randomized", "--conditions", "stiff_wall"], "evaluate", "--only-randomized"),
+        (["evaluate", "--policy", "fs", "--conditions", "nominal,nominal"], "evaluate", "distinct"),
+        (["evaluate", "--policy", "fs", "--out", ""], "evaluate", "--out"),
+        (["demo", "--out", ""], "demo", "--out"),
+        (["bench", "--quick", "--json", ""], "bench", "--json"),
     ],
 )
 def test_user_errors_are_one_line_with_status_2_and_write_nothing(tmp_path, capsys, argv, command, named) -> None:
@@ -68,6 +87,80 @@ def test_user_errors_are_one_line_with_status_2_and_write_nothing(tmp_path, caps
     err = _error_line(capsys, argv, command)
     assert named in err
     assert not out.exists()
+
+
+def test_no_folder_is_created_for_a_refused_command_and_no_file_replaced_unasked(tmp_path, capsys) -> None:
+    nested = tmp_path / "a" / "b" / "c"
+    _error_line(capsys, ["robustness", "--episodes", "1", "--controllers", "bogus", "--out", str(nested)], "robustness")
+    assert not (tmp_path / "a").exists() and sorted(tmp_path.iterdir()) == []
+    (tmp_path / "demo").mkdir()
+    (tmp_path / "demo" / "demo.png").write_text("my plot")
+    err = _error_line(capsys, ["demo", "--out", str(tmp_path / "demo")], "demo")
+    assert "--overwrite" in err and (tmp_path / "demo" / "demo.png").read_text() == "my plot"
+    (tmp_path / "res.json").write_text("mine")
+    err = _error_line(capsys, ["bench", "--quick", "--json", str(tmp_path / "res.json")], "bench")
+    assert "--json" in err and "--overwrite" in err and (tmp_path / "res.json").read_text() == "mine"
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    err = _error_line(capsys, ["evaluate", "--policy", "fs", "--out", str(blocker / "sub")], "evaluate")
+    assert "--out" in err and "is a file" in err
+
+
+def test_train_overwrite_keeps_the_previous_run_when_the_new_one_is_refused(tmp_path, capsys) -> None:
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "eval").mkdir()
+    (out / "eval" / "mine.txt").write_text("mine")
+    err = _error_line(capsys, ["train", "--out", str(out), "--overwrite", *SAC_FAST], "train")
+    assert "no run.json" in err and (out / "eval" / "mine.txt").read_text() == "mine"  # not a run: nothing removed
+    (out / "run.json").write_text(json.dumps({"base": "voltage"}))
+    (out / "model.zip").write_bytes(b"the old model")
+    before = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    argv = ["train", "--out", str(out), "--overwrite", "--timesteps", "20", *SAC_FAST, "--set", "policy_kwargs={net_arch: [-4]}"]
+    err = _error_line(capsys, argv, "train")
+    assert "SAC" in err
+    assert {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
+    assert sorted(p.name for p in out.iterdir()) == ["eval", "model.zip", "run.json"]  # (no set-aside folder left)
+
+
+def test_an_interrupted_training_job_of_a_serial_study_is_not_a_finished_job(monkeypatch) -> None:
+    """Ctrl-C in a serial compare stops the training of its job: the job must end the study, not count as done."""
+    from types import SimpleNamespace
+
+    import agents.training
+    from agents import compare
+    from agents.compare import QUICK, CompareConfig
+
+    config = CompareConfig(out="x", executor="serial", **{k: v for k, v in QUICK.items() if k != "overrides"})
+    job = next(j for j in config.jobs() if j.kind == "residual")
+    monkeypatch.setattr(agents.training, "train", lambda cfg: SimpleNamespace(info=SimpleNamespace(status="interrupted")))
+    with pytest.raises(KeyboardInterrupt):
+        compare.run_job(job)
+
+
+def test_hyperparameter_files_are_range_checked() -> None:
+    from agents.hyperparams import ZooHyperparams
+
+    base = {"n_timesteps": 2e5, "policy": "MlpPolicy"}
+    assert ZooHyperparams.from_dict("sac", base).n_timesteps == 200_000
+    for entry, named in (({"n_timesteps": 0}, "n_timesteps"), ({"n_timesteps": -5}, "n_timesteps"),
+                         ({"n_timesteps": 10.5}, "n_timesteps"), ({"n_envs": 0}, "n_envs"), ({"n_envs": -3}, "n_envs"),
+                         ({"noise_type": "normal", "noise_std": -1}, "noise_std"), ({"action_noise": 0.1}, "action_noise")):  # fmt: skip
+        with pytest.raises(ValueError, match=named):
+            ZooHyperparams.from_dict("td3", {**base, **entry})
+
+
+def test_evaluate_algo_must_agree_with_the_run_record(tmp_path) -> None:
+    from agents.training import load_run
+
+    model = tmp_path / "model.zip"
+    with zipfile.ZipFile(model, "w") as archive:
+        archive.writestr("data", "{}")
+        archive.writestr("policy.pth", b"")
+    (tmp_path / "run.json").write_text(json.dumps({"algo": "ppo", "base": "fs", "scale": None, "action_repeat": 10,
+                                                   "env_kwargs": {}, "seed": 0, "timesteps": 1}))  # fmt: skip
+    with pytest.raises(ValueError, match="--algo sac: .*records a PPO run"):
+        load_run(model, "sac")
 
 
 def test_missing_corrupt_and_foreign_model_files_have_their_own_messages(tmp_path, capsys) -> None:

@@ -98,14 +98,17 @@ def test_robustness_does_not_depend_on_how_the_chunks_are_spread(tmp_path):
 
 
 def test_an_episodes_result_does_not_depend_on_the_width_of_its_chunk():
-    """Seed 1001 alone in its chunk (a study whose episode count leaves one over) and among others: the same row."""
+    """Seed 1002 alone in its chunk (a study whose episode count leaves one over), last of an odd chunk, and
+    inside an even one: the same row, bit for bit (the kernels round a lone or a last odd row differently)."""
     from controllers.experiments.robustness import Chunk, run_chunk
 
     ranges = tuple(sorted({"wall_stiffness": (0.5, 2.0), "resistance": (0.8, 1.2)}.items()))
-    alone = run_chunk(Chunk("fs", True, (1001,), ranges))
-    among = run_chunk(Chunk("fs", True, (1000, 1001, 1002), ranges))
-    assert len(alone) == 1 and alone[0]["seed"] == 1001
-    assert alone[0] == among[1]
+    alone = run_chunk(Chunk("fs", True, (1002,), ranges))
+    odd = run_chunk(Chunk("fs", True, (1000, 1001, 1002), ranges))
+    even = run_chunk(Chunk("fs", True, (1000, 1001, 1002, 1003), ranges))
+    assert len(alone) == 1 and alone[0]["seed"] == 1002 and len(odd) == 3 and len(even) == 4
+    assert alone[0] == odd[2] == even[2]
+    assert odd == even[:3]
 
 
 def test_batched_episodes_equal_single_env_episodes():
@@ -205,6 +208,83 @@ def test_failure_by_range_against_a_direct_count():
         exact = binomtest(k, size).proportion_ci(confidence_level=0.95, method="exact")
         assert g["p"] == k / size and g["k"] == k and g["n"] == size
         assert g["ci_low"] == pytest.approx(exact.low, abs=1e-9) and g["ci_high"] == pytest.approx(exact.high, abs=1e-9)
+
+
+def test_a_constant_parameter_is_one_group_and_a_non_finite_metric_a_failure():
+    """A parameter the study holds constant is not cut into groups by seed; an episode whose tracking error or
+    peak force is not finite counts as beyond the bound, and the rank correlations use the finite episodes."""
+    from scipy.stats import spearmanr
+
+    from controllers.experiments.robustness import PARAMETERS, summarize
+
+    rng = np.random.default_rng(1)
+    rows = []
+    for i in range(12):
+        row = {key: float(rng.uniform(0.5, 2.0)) for key, _ in PARAMETERS}
+        row.update(link_mass=1.0, termination_reason="", max_saturation_percent=0.0, peak_force=50.0,
+                   tracking_error=1e-3 * (1 + row["resistance"]))  # fmt: skip
+        rows.append(row)
+    rows[3]["tracking_error"] = float("nan")
+    rows[7]["peak_force"] = float("inf")
+    out = summarize(rows, force_bound=150.0, error_bound=5e-3, bins=4)
+    assert [g["n"] for g in out["failure_by_range"]["link_mass"]] == [12]
+    assert len(out["failure_by_range"]["resistance"]) == 4
+    assert out["failures"]["error_above"]["k"] == 1 and out["failures"]["force_above"]["k"] == 1
+    assert out["metrics"]["tracking_error"]["n"] == 11
+    finite = [r for i, r in enumerate(rows) if i != 3]
+    expected = spearmanr([r["wall_stiffness"] for r in finite], [r["tracking_error"] for r in finite]).statistic
+    assert out["rank_correlation"]["wall_stiffness"]["n"] == 11
+    assert out["rank_correlation"]["wall_stiffness"]["rho"] == pytest.approx(expected, rel=1e-12)
+    assert out["rank_correlation"]["resistance"]["rho"] == pytest.approx(1.0)
+
+
+def test_the_failure_events_worst_cases_and_correlations_of_a_summary():
+    """Synthetic episodes straddling each bound: what counts as a failure, the worst case of each metric, and which
+    metric the rank correlations use (the tracking error, not another error column)."""
+    from controllers.experiments.robustness import summarize
+
+    def row(i: int, **kw) -> dict:
+        r = {"resistance": 1.0 + 0.01 * i, "inductance": 1.0 + 0.02 * i, "motor_constant": 1.0 - 0.01 * i,
+             "link_mass": 1.0 + 0.03 * (i % 3), "wall_stiffness": 5e3 + 10.0 * i, "wall_offset": 1e-4 * i,
+             "termination_reason": "", "max_saturation_percent": 0.0, "peak_force": 50.0,
+             "tracking_error": 1e-3 * (1 + 0.1 * i), "rms_error_target": 1e-2 * (1 - 0.01 * i), "return": -100.0 - i}  # fmt: skip
+        r.update(kw)
+        return r
+
+    rows = [row(i) for i in range(10)]
+    rows[1].update(max_saturation_percent=5.0)  # at the limit: not a failure
+    rows[2].update(max_saturation_percent=5.01)  # beyond: a failure
+    rows[3].update(peak_force=150.0)  # at the bound: not a failure
+    rows[4].update(peak_force=150.1)
+    rows[5].update(tracking_error=5e-3)  # (the error bound: not a failure)
+    rows[6].update(termination_reason="penetration")
+    out = summarize(rows, force_bound=150.0, error_bound=5e-3, bins=2)
+    k = {key: v["k"] for key, v in out["failures"].items()}
+    assert k == {"terminated": 1, "saturating": 1, "force_above": 1, "error_above": 0}
+    assert out["metrics"]["tracking_error"]["worst"] == max(r["tracking_error"] for r in rows)
+    assert out["metrics"]["return"]["worst"] == -109.0  # (the smallest return is the worst)
+    assert out["metrics"]["peak_force"]["worst"] == 150.1
+    # the error rises with the resistance and falls with the motor constant (5's tracking error is off the trend)
+    assert out["rank_correlation"]["resistance"]["rho"] > 0.8 and out["rank_correlation"]["motor_constant"]["rho"] < -0.8
+    # any one event fails an episode: the groups by resistance count rows 2, 4 (first half) and 6 (second half)
+    assert [g["k"] for g in out["failure_by_range"]["resistance"]] == [2, 1]
+
+
+def test_the_statistics_refuse_what_they_cannot_answer():
+    from puma_impedance_env.reporting import clopper_pearson, percentiles, rank_correlation
+
+    for k, n in ((2.5, 5), (True, 5), (3, 10.0), (6, 5), (0, 0)):
+        with pytest.raises(ValueError, match="integers 0 <= k <= n"):
+            clopper_pearson(k, n)
+    assert clopper_pearson(np.int64(3), 10).k == 3
+    with pytest.raises(ValueError, match="confidence must be in"):
+        clopper_pearson(3, 10, confidence=1.5)
+    with pytest.raises(ValueError, match="NaN or inf"):
+        percentiles([1.0, float("nan")])
+    with pytest.raises(ValueError, match="NaN or inf"):
+        rank_correlation([1.0, 2.0, 3.0, float("nan")], [1.0, 2.0, 3.0, 4.0])
+    with pytest.raises(ValueError, match="one length"):
+        rank_correlation([1.0, 2.0, 3.0], [1.0, 2.0])
 
 
 def test_each_controller_is_held_to_what_it_is_designed_to_follow():

@@ -27,7 +27,7 @@ def _result(policy: str, seed: int, rms: dict[str, list[float]], **kw) -> dict:
     for c in CONDITIONS:
         rows = []
         for value in rms[c]:
-            e = _episode(value, **kw)
+            e = _episode(value, **{k: (v[c] if isinstance(v, dict) else v) for k, v in kw.items()})
             e.update(compare.scalar_metrics(e))
             rows.append(e)
         episodes[c] = rows
@@ -123,10 +123,15 @@ def test_verdicts_follow_the_intervals():
     mixed = [_result("residual:fs_ff:ppo:nominal", s, {**_same([1.0e-3]), "stiff_wall": [2e-3 + 1e-4 * s]}) for s in range(3)]
     chatter = [_result("residual:voltage:sac:nominal:smooth", s, _same([4e-3]), freq=3.0, sat=0.0) for s in range(3)]
     still = [_result("residual:voltage:td3:nominal:smooth", s, _same([4e-3]), freq=45.0, sat=0.0) for s in range(3)]
-    summary = summarize_results([base, *better, *rough, *mixed, *chatter, *still])
+    # smooth enough nominal (1.7x FS with feedforward's |du|: its base is not in the study), 3.3x on the stiff wall
+    rough_held_out = [_result("residual:fs:td3:nominal", s, _same([1.0e-3 + 1e-5 * s]),
+                              du={**dict.fromkeys(CONDITIONS, 0.1), "stiff_wall": 0.2}) for s in range(3)]  # fmt: skip
+    summary = summarize_results([base, *better, *rough, *mixed, *chatter, *still, *rough_held_out])
     answers = verdicts(summary, {})
     rl = answers["rl_beats_strongest_classical"]
     assert rl["evidence"]["goal_met_by"] == ["residual:fs_ff:td3:nominal"]  # rough: > 2x the base's |du|
+    assert rl["evidence"]["roughness_to_base"]["residual:fs:td3:nominal"]["stiff_wall"] == pytest.approx(0.2 / 0.06)
+    assert rl["evidence"]["roughness_to_base"]["residual:fs:td3:nominal"]["nominal"] == pytest.approx(0.1 / 0.06)
     assert "residual:fs_ff:ppo:nominal" in rl["evidence"]["beat_fs_ff_per_condition"]["nominal"]
     assert "residual:fs_ff:ppo:nominal" not in rl["evidence"]["beat_fs_ff_per_condition"]["stiff_wall"]
     assert rl["answer"].startswith("yes")
@@ -135,12 +140,44 @@ def test_verdicts_follow_the_intervals():
     assert smooth["residual:voltage:td3:nominal:smooth"]["removes_chattering"] is False
 
 
+def test_paired_differences_are_means_by_seed_whatever_the_order_and_twins_need_the_same_seeds():
+    """Per seed the mean (not the median) of the per-episode differences; the same whatever order the runs arrive in;
+    a randomized-training twin compared only when its seeds are the nominal runs' own."""
+    base = _result("base:fs_ff", 0, {**_same([1.0e-3]), "randomized": [1.0e-3, 1.0e-3, 1.0e-3]})
+    deltas = {0: [0.0, 0.0, 3e-4], 1: [1e-4, 1e-4, 1e-4], 2: [-2e-4, 0.0, 5e-4]}
+    runs = [_result("residual:fs_ff:sac:nominal", s, {**_same([1.0e-3 + d[0]]), "randomized": [1.0e-3 + x for x in d]})
+            for s, d in deltas.items()]  # fmt: skip
+    twins = [_result("residual:fs_ff:sac:randomized", s, _same([1.0e-3])) for s in (0, 1, 5)]  # (seed 5: no pair)
+    shuffled = [runs[2], twins[1], base, runs[0], twins[0], runs[1], twins[2]]
+    summary = summarize_results(shuffled)
+    diff = summary["residual:fs_ff:sac:nominal"]["randomized"]["difference_to_fs_ff"]["rms_error_target"]
+    per_seed = [np.mean(d) for d in deltas.values()]  # 1e-4, 1e-4, 1e-4 (the medians: 0, 1e-4, 0)
+    assert diff.mean == pytest.approx(np.mean(per_seed), abs=1e-15) and diff.half_width == pytest.approx(0.0, abs=1e-15)
+    assert summary == summarize_results([base, *runs, *twins])
+    assert "difference_to_nominal_training" not in summary["residual:fs_ff:sac:randomized"]["stiff_wall"]
+
+
+def test_a_difference_is_below_zero_only_when_its_whole_interval_is():
+    from puma_impedance_env.reporting import Estimate
+
+    def summary_with(e: Estimate) -> dict:
+        return {"p": {"nominal": {"d": {"m": e}}}}
+
+    assert compare._below_zero(summary_with(Estimate(-1.0, 0.5, 3, 0.3)), "p", "nominal", "d", "m")
+    assert not compare._below_zero(summary_with(Estimate(-1.0, 2.0, 3, 1.2)), "p", "nominal", "d", "m")
+    assert not compare._below_zero(summary_with(Estimate(1.0, 0.5, 3, 0.3)), "p", "nominal", "d", "m")
+    assert compare._below_zero(summary_with(Estimate(-1.0, float("nan"), 1, float("nan"))), "p", "nominal", "d", "m")
+
+
 def test_plateau_of_a_learning_curve():
     steps = np.arange(0, 11) * 1000
     assert compare._plateau(steps, -100 * np.exp(-steps / 1000.0)) == (3000, "flattened")  # within 10 % of the gain
     assert compare._plateau(steps, steps / 1000.0) == (None, "still improving")
     assert compare._plateau(steps, -steps / 1000.0) == (None, "no gain")
     assert compare._plateau(steps[:2], steps[:2] * 1.0) == (None, "too short")
+    # 11 points, the last third their last 3 gains: 0.09 of the total gain over them flattens (over 4 it would be 0.2)
+    curve = np.concatenate([np.linspace(0.0, 0.80, 7), [0.91, 0.94, 0.97, 1.0]])
+    assert compare._plateau(steps, curve) == (7000, "flattened")
 
 
 def test_an_interrupted_study_reuses_its_finished_jobs(tmp_path, monkeypatch):

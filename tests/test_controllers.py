@@ -11,6 +11,7 @@ import gymnasium as gym
 from controllers import FourierSeriesImpedanceController, VoltageImpedanceController, make_controller
 from controllers.common import SecondOrderReference, TaskSpaceKinematics, lyapunov_solution
 from controllers.fourier import FourierSeriesEstimator, PeriodLayout
+from puma_impedance_env import OBS_INDEX
 from puma_impedance_env.arm import PumaArm
 from puma_impedance_env.evaluation import episode_metrics, run_episode
 
@@ -72,8 +73,9 @@ def test_lyapunov_solution_satisfies_eq_34():
     P = lyapunov_solution(8000.0, 80.0)
     assert P[0, 1] == pytest.approx(1 / (2 * 8000.0), rel=1e-10)  # closed form for Q = I
     assert P[1, 1] == pytest.approx((1 + 2 * P[0, 1]) / (2 * 80.0), rel=1e-10)
-    with pytest.raises(ValueError, match="lyapunov_q"):
-        lyapunov_solution(1.0, 1.0, -np.eye(2))
+    for Q in (-np.eye(2), np.diag([1.0, 0.0]), np.array([[1.0, 0.5], [0.4, 1.0]])):  # (only semidefinite; not symmetric)
+        with pytest.raises(ValueError, match="lyapunov_q"):
+            lyapunov_solution(1.0, 1.0, Q)
 
 
 def test_adaptation_law_matches_its_closed_form():
@@ -93,6 +95,12 @@ def test_adaptation_law_matches_its_closed_form():
     # discrete law exactly: geometric sum
     exact = Z[0] * s / sigma * (1 - (1 - dt * sigma / gamma) ** n)
     np.testing.assert_allclose(est.weights[0, 2], exact, rtol=1e-10)
+    # the single-row path (the single controller's) is the same law
+    one = FourierSeriesEstimator(5, np.pi, gamma, sigma, P, dt)
+    Z1 = one.basis_one(0.3)
+    for _ in range(n):
+        one.adapt_one(Z1, one.increment(h1[0], h2[0]))
+    np.testing.assert_allclose(one.weights[0], np.tile(exact, (6, 1)), rtol=1e-10)
 
 
 def test_fourier_basis():
@@ -218,15 +226,17 @@ def test_commands_depend_on_angles_only_modulo_2_pi(name):
     for _ in range(120):
         observations.append(obs.astype(np.float64))
         obs, *_ = env.step(controller.predict(obs)[0])
-    shifted = [o.copy() for o in observations]
-    for o in shifted:
-        o[40:43] += np.array([2 * np.pi, -2 * np.pi, 4 * np.pi])  # x_d's roll, pitch, yaw
-    plain, single, batched = (make_controller(name, env) for _ in range(3))
-    for o, s in zip(observations, shifted):
-        expected = plain.command(o)
-        np.testing.assert_allclose(single.command(s), expected, rtol=0, atol=1e-9)
-        both = batched.command(np.stack([s, o]))
-        np.testing.assert_allclose(both, [expected, expected], rtol=0, atol=1e-9)
+    # x_d's roll, pitch, yaw together, then one angle alone each way (a wrap check on one side only fails there)
+    for shift in ([2 * np.pi, -2 * np.pi, 4 * np.pi], [2 * np.pi, 0.0, 0.0], [0.0, 0.0, -2 * np.pi]):
+        shifted = [o.copy() for o in observations]
+        for o in shifted:
+            o[40:43] += np.array(shift)
+        plain, single, batched = (make_controller(name, env) for _ in range(3))
+        for o, s in zip(observations, shifted):
+            expected = plain.command(o)
+            np.testing.assert_allclose(single.command(s), expected, rtol=0, atol=1e-9)
+            both = batched.command(np.stack([s, o]))
+            np.testing.assert_allclose(both, [expected, expected], rtol=0, atol=1e-9)
 
 
 def test_period_matrix_is_the_period_law():
@@ -403,3 +413,35 @@ def test_faster_adaptation_pulls_the_arm_onto_its_reference():
     assert adapted["termination_reason"] == "" and max(adapted["saturation_percent"]) == 0.0
     assert adapted["rms_error_reference"] < 0.5 * plain["rms_error_reference"]
     assert adapted["rms_orientation_error"] < 0.5 * plain["rms_orientation_error"]
+
+
+@pytest.mark.parametrize("batched", [False, True])
+def test_voltage_law_matches_an_independent_derivation(batched):
+    """Eq. (9) at observations in contact, from the definitions with other tools: the pose and the analytical Jacobian
+    of ``PumaArm``, the motor's R, L, Kb and gear ratio r from the env's config, the armature rate by a backward
+    difference over the period; with sensor noise on, so the measured currents (and their first difference) are not
+    zero, also at the first period after a reset (whose rate term is zero: the controller starts from the measured
+    current)."""
+    env = gym.make("PumaImpedance-v0", sensor_noise=True)
+    controller = VoltageImpedanceController(env)
+    arm, motor, dt = PumaArm(), env.unwrapped.config.motor, env.unwrapped.dt
+    obs, _ = env.reset(seed=3)
+    index = OBS_INDEX
+    previous = obs[index["current"]].astype(np.float64)  # (the first period: no rate of the current yet)
+    checked = 0
+    for k in range(400):
+        o = obs.astype(np.float64)
+        q, dq, current, f = (o[index[k]] for k in ("q", "dq", "current", "f_ext"))
+        x_d, dx_d = o[index["x_d"]], o[index["dx_d"]]
+        err = x_d - arm.pose(q)
+        err[3:] = _wrap(err[3:])
+        task_rate = dx_d + (controller.stiffness * err - f) / controller.damping
+        expected = (motor.R * current + motor.L * (current - previous) / dt
+                    + motor.Kb / motor.r * np.linalg.solve(arm.jacobian(q), task_rate))  # fmt: skip
+        got = controller.command(o[None])[0] if batched else controller.command(o)
+        if k == 0 or f[0] > 0:
+            np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-9 * np.abs(expected).max())
+            checked += 1
+        previous = current
+        obs, *_ = env.step(got)
+    assert checked > 50  # (the arm reaches the wall)

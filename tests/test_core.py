@@ -187,6 +187,9 @@ def test_termination_kernels_agree_on_every_branch() -> None:
                 TERMINATION_PENETRATION, TERMINATION_NONFINITE]  # fmt: skip
     assert codes.tolist() == expected
     assert [termination_code(bool(f), float(p), float(s), 0.1, 2500.0) for f, p, s in zip(finite, penetration, speed2)] == expected
+    # the bounds themselves are allowed ("beyond" them terminates)
+    assert termination_code(True, 0.1, 2500.0, 0.1, 2500.0) == TERMINATION_NONE
+    assert termination_codes(np.array([True]), np.array([0.1]), np.array([2500.0]), 0.1, 2500.0).tolist() == [TERMINATION_NONE]
 
 
 def test_wall_force_kernels_and_the_piecewise_law() -> None:
@@ -291,6 +294,7 @@ def test_exact_binomial_interval_and_rank_correlation() -> None:
         got = clopper_pearson(k, n)
         assert got.low == pytest.approx(ci.low, rel=1e-9) and got.high == pytest.approx(ci.high, rel=1e-9)
     x = np.array([1.0, 2.0, 3.0, 4.0, 5.0])
+    assert math.isnan(rank_correlation([1.0, 2.0], [2.0, 1.0])["rho"])  # (two points always rank +-1: undefined)
     assert rank_correlation(x, x**3)["rho"] == pytest.approx(1.0)
     assert rank_correlation(x, -np.exp(x))["rho"] == pytest.approx(-1.0)
     ranks_y = np.array([2, 1, 4, 3, 5])
@@ -329,3 +333,12 @@ def test_written_json_rounds_to_the_significant_digits_asked(tmp_path) -> None:
     assert json.loads(a.read_text()) == {"x": x}  # (all digits by default)
     with pytest.raises(ValueError, match="significant"):
         write_json(a, {"x": x}, significant=0)
+
+
+def test_percentiles_interpolate_linearly() -> None:
+    """The percentile q of 1..n is 1 + q (n - 1) / 100 (linear interpolation between order statistics)."""
+    from puma_impedance_env.reporting import percentiles
+
+    got = percentiles(range(1, 101))
+    for q in (5, 50, 95, 99):
+        assert got[f"p{q}"] == pytest.approx(1 + q * 99 / 100, rel=1e-12)

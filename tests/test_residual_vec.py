@@ -159,3 +159,29 @@ def test_short_ppo_and_sac_runs() -> None:
         sac = SAC("MlpPolicy", ResidualVecEnv(2, base="voltage", seed=1, max_episode_steps=200), learning_starts=20,
                   batch_size=32, seed=0, device="cpu").learn(60)
         assert sac.num_timesteps >= 60 and sac.replay_buffer.size() > 0
+
+
+def test_a_termination_on_the_time_limit_step_is_not_a_truncation() -> None:
+    """An episode that terminates on its last allowed env step: ``TimeLimit.truncated`` is False (SB3 must not
+    bootstrap from a failed state), as a DummyVecEnv of ResidualWrappers reports it."""
+    def actions(t: int) -> np.ndarray:
+        return np.random.default_rng(t).uniform(-1, 1, (1, 6)).astype(np.float32)
+
+    probe, _ = _pair(1, 7, "fs", 4000, 10, **SPEED)
+    probe.reset()
+    steps = 0
+    for t in range(400):
+        _, _, done, infos = probe.step(actions(t))
+        steps += int(infos[0]["env_steps"])
+        if done[0]:
+            break
+    assert done[0] and not infos[0]["TimeLimit.truncated"] and steps < 4000  # (a termination, found at env step `steps`)
+    ours, dummy = _pair(1, 7, "fs", steps, 10, **SPEED)  # the time limit falls on the terminating step
+    ours.reset(), dummy.reset()
+    for t in range(400):
+        _, _, done_a, infos_a = ours.step(actions(t))
+        _, _, done_b, infos_b = dummy.step(actions(t))
+        _deviation(infos_a[0], infos_b[0], f"agent step {t}")
+        if done_b[0]:
+            break
+    assert done_a[0] and done_b[0] and infos_b[0]["TimeLimit.truncated"] is False and infos_a[0]["TimeLimit.truncated"] is False

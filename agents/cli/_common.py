@@ -29,4 +29,8 @@ def parse_seeds(text: str) -> tuple[int, ...]:
         raise ValueError(f"seeds must be comma-separated integers, got {text!r}") from None
     if not seeds:
         raise ValueError("give at least one seed")
+    from controllers.experiments.options import MAX_SEED
+
+    if any(not 0 <= s <= MAX_SEED for s in seeds):
+        raise ValueError(f"seeds must be integers in [0, {MAX_SEED}], got {text!r}")
     return seeds

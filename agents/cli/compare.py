@@ -8,7 +8,7 @@ from typing import Any
 
 from agents.compare import DEFAULT, GRID_ALGOS, GRID_BASES, PARTIAL, QUICK, VARIANTS, CompareConfig
 from agents.envs import CONDITIONS, HELD_OUT_CONDITIONS, TRAINING_CONDITIONS
-from controllers.experiments.options import episode_count, positive_int
+from controllers.experiments.options import episode_count, output_path, positive_int
 
 from ._common import parse_overrides, parse_seeds
 
@@ -81,7 +81,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         f"action_repeat {smooth.action_repeat} and the reward's voltage_rate term at weight {smooth.voltage_rate:g}. "
         "Explicit options override the preset.",
     )
-    p.add_argument("--out", type=Path, default=Path("compare"), help="output folder (default: %(default)s)")
+    p.add_argument("--out", type=output_path, default=Path("compare"), help="output folder (default: %(default)s)")
     p.add_argument("--overwrite", action="store_true", help="replace the study already in --out (once the new one is done)")
     p.add_argument("--quick", action="store_true", help=f"the short preset: {_budget(QUICK)}")
     p.add_argument("--algos", type=_names_of(GRID_ALGOS, "--algos"), default=None,

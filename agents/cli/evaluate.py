@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from agents.envs import CONDITION_SPECS, CONDITIONS, HELD_OUT_SEED
 from agents.hyperparams import ALGORITHMS
 from agents.residual import BASE_NAMES
 from controllers import CONTROLLERS
-from controllers.experiments.options import CommandError, episode_count, nonnegative_int
+from controllers.experiments.options import CommandError, check_writable_folder, episode_count, output_path, seed_int
 
 
 def _conditions(text: str) -> tuple[str, ...]:
@@ -37,12 +36,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="algorithm of a model without run.json (e.g. trained by rl_zoo3), whose record is then the "
                    "residual wrapper's defaults (--base replaces its base)")
     p.add_argument("--episodes", type=episode_count, default=10, help="episodes per condition (default: %(default)s)")
-    p.add_argument("--seed", type=nonnegative_int, default=0, help="held-out seed offset SEED (default: %(default)s)")
+    p.add_argument("--seed", type=seed_int, default=0, help="held-out seed offset SEED (default: %(default)s)")
     p.add_argument("--conditions", type=_conditions, default=None,
                    help=f"conditions, comma-separated (default: {CONDITIONS[0]}; known: {', '.join(CONDITIONS)})")
     p.add_argument("--randomize", action="store_true", help="also evaluate under domain randomization (randomized)")
     p.add_argument("--only-randomized", action="store_true", help="evaluate under domain randomization only")
-    p.add_argument("--out", type=Path, default=None, help="folder for evaluation.json and evaluation.md")
+    p.add_argument("--out", type=output_path, default=None, help="folder for evaluation.json and evaluation.md")
     p.add_argument("--overwrite", action="store_true", help="replace an evaluation.json/evaluation.md already in --out")
     p.set_defaults(func=run)
 
@@ -55,13 +54,17 @@ def run(args: argparse.Namespace) -> int:
     torch.set_num_threads(1)
     nominal, randomized = "nominal", "randomized"
     if args.out is not None:
-        if args.out.exists() and not args.out.is_dir():
-            raise CommandError(f"--out {args.out} is a file, not a folder")
+        check_writable_folder(args.out)
         existing = [name for name in ("evaluation.json", "evaluation.md") if (args.out / name).exists()]
         if existing and not args.overwrite:
             raise CommandError(f"--out {args.out} already holds {' and '.join(existing)}: choose another folder, "
                                "or --overwrite")  # fmt: skip
+    if args.only_randomized and (args.conditions is not None or args.randomize):
+        raise CommandError("--only-randomized evaluates the randomized condition alone: not with "
+                           f"{'--conditions' if args.conditions is not None else '--randomize'}")  # fmt: skip
     if args.conditions is not None:
+        if len(set(args.conditions)) != len(args.conditions):
+            raise CommandError(f"--conditions must be distinct, got {','.join(args.conditions)}")
         conditions = list(args.conditions)
         if args.randomize and randomized not in conditions:
             conditions.append(randomized)

@@ -8,7 +8,14 @@ from pathlib import Path
 from agents.hyperparams import ALGORITHMS, HYPERPARAMS_DIR
 from agents.residual import BASE_NAMES
 from agents.training import MAX_ACTION_REPEAT, VEC_ENVS, TrainConfig
-from controllers.experiments.options import nonnegative_float, nonnegative_int, positive_float, positive_int
+from controllers.experiments.options import (
+    nonnegative_float,
+    nonnegative_int,
+    output_path,
+    positive_float,
+    positive_int,
+    seed_int,
+)
 
 from ._common import parse_overrides
 
@@ -31,12 +38,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--base", choices=BASE_NAMES, default=TrainConfig.base,
                    help="base controller, none: pure RL (default: %(default)s)")
     p.add_argument("--timesteps", type=positive_int, default=None, help="agent steps (default: the file's n_timesteps)")
-    p.add_argument("--seed", type=nonnegative_int, default=TrainConfig.seed,
+    p.add_argument("--seed", type=seed_int, default=TrainConfig.seed,
                    help="seed of the model and envs (default: %(default)s)")
-    p.add_argument("--out", type=Path, required=True, help="run directory (refused if not empty, unless --overwrite)")
+    p.add_argument("--out", type=output_path, required=True, help="run directory (refused if not empty, unless --overwrite)")
     p.add_argument("--overwrite", action="store_true",
-                   help="train into a non-empty --out, removing the previous run's outputs (model, run.json, "
-                   "checkpoints, best, eval, monitor, tb) first")
+                   help="train into the folder of a previous run (one with run.json), replacing its outputs (model, "
+                   "run.json, checkpoints, best, eval, monitor, tb) once the new run has started; a refused new run "
+                   "leaves them as they were")
     p.add_argument("--n-envs", type=positive_int, default=None, help="parallel training envs (default: the file's n_envs)")
     p.add_argument("--vec-env", choices=VEC_ENVS, default=None,
                    help="how --n-envs K > 1 envs run: batched (default: one batched env and one batched base "

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from .options import nonnegative_int
+from .options import CommandError, check_writable_folder, output_path, seed_int
 
 
 #: the controller of the demo episode (a name of :data:`controllers.CONTROLLERS`)
@@ -27,8 +27,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         description=f"One episode of PumaImpedance-v0 under the {label}; plots the path, the contact force and the "
         f"six motor voltages into OUT/{PLOT_NAME} and prints the peak force and the tracking error.",
     )
-    p.add_argument("--out", default="demo", help="output directory (default: %(default)s)")
-    p.add_argument("--seed", type=nonnegative_int, default=0, help="reset seed (default: %(default)s)")
+    p.add_argument("--out", type=output_path, default="demo", help="output directory (default: %(default)s)")
+    p.add_argument("--seed", type=seed_int, default=0, help="reset seed (default: %(default)s)")
+    p.add_argument("--overwrite", action="store_true", help=f"replace a different {PLOT_NAME} already in --out")
     p.set_defaults(func=run)
 
 
@@ -64,7 +65,9 @@ def run(args: argparse.Namespace) -> int:
     from ..registry import make_controller
 
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    check_writable_folder(out)
+    if (out / PLOT_NAME).exists() and not args.overwrite:
+        raise CommandError(f"--out {out} already holds {PLOT_NAME}: choose another folder, or --overwrite")
     env = gym.make("PumaImpedance-v0")
     controller = make_controller(CONTROLLER, env)
     obs, info = env.reset(seed=args.seed)
@@ -78,6 +81,7 @@ def run(args: argparse.Namespace) -> int:
             log[k].append(info[k])
     data = {k: np.array(v) for k, v in log.items()}
     path = out / PLOT_NAME
+    out.mkdir(parents=True, exist_ok=True)
     episode_figure(data, env.unwrapped.wall.position).savefig(path, dpi=110, metadata={"Software": None})
     err = np.linalg.norm(data["x"][:, :3] - data["x_t"][:, :3], axis=1)
     print(f"episode of {len(data['time'])} steps; peak force {data['f_ext'][:, 0].max():.1f} N; "

@@ -13,10 +13,33 @@ import os
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-__all__ = ["EXECUTORS", "run_jobs"]
+__all__ = ["EXECUTORS", "run_jobs", "check_ray_address"]
 
 #: ways to run the jobs
 EXECUTORS: tuple[str, ...] = ("serial", "ray")
+#: seconds to wait for a Ray cluster's head to answer at ``--address`` (Ray itself retries for minutes)
+CONNECT_TIMEOUT = 5.0
+
+
+def check_ray_address(address: str) -> None:
+    """Refuse an ``--address`` ``host:port`` (or ``ray://host:port``) where nothing answers, at once.
+
+    ``"auto"`` and ``"local"`` are Ray's own and are left to it.
+
+    :raises ValueError: naming the address.
+    """
+    import socket
+
+    if address in ("auto", "local"):
+        return
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ValueError(f"--address must be host:port, ray://host:port, 'auto' or 'local', got {address!r}")
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=CONNECT_TIMEOUT):
+            pass
+    except OSError as exc:
+        raise ValueError(f"--address {address}: no Ray cluster answers there ({exc.strerror or exc})") from None
 
 
 def run_jobs(
@@ -42,6 +65,7 @@ def run_jobs(
     """
     if address is not None:
         executor = "ray"
+        check_ray_address(address)
     if executor not in EXECUTORS:
         raise ValueError(f"executor must be one of {EXECUTORS}, got {executor!r}")
     bar = None

@@ -22,12 +22,17 @@ __all__ = [
     "CommandError",
     "OneLineParser",
     "positive_int",
+    "seed_int",
+    "output_path",
+    "MAX_COUNT",
+    "MAX_SEED",
     "episode_count",
     "MAX_EPISODES",
     "nonnegative_int",
     "positive_float",
     "nonnegative_float",
     "check_writable_file",
+    "check_writable_folder",
     "write_outputs",
 ]
 
@@ -43,39 +48,50 @@ class OneLineParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
-def _integer(text: str) -> int:
+def _integer(text: str, low: int, high: int) -> int:
+    """An integer in ``[low, high]``, or an ``ArgumentTypeError`` naming the range."""
     try:
-        return int(text)
+        value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
-
-
-def positive_int(text: str) -> int:
-    """An integer >= 1 (argparse type)."""
-    value = _integer(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
+    if not low <= value <= high:
+        raise argparse.ArgumentTypeError(f"must be an integer in [{low:,}, {high:,}], got {text!r}")
     return value
 
 
+#: the largest count an option takes (agent steps, envs, repeats, ...): beyond it a value is a typo
+MAX_COUNT = 10**10
+#: seeds are those NumPy and SB3 take
+MAX_SEED = 2**32 - 1
 #: the most episodes a command runs per condition (a million 4 s episodes take days here; more is a typo)
 MAX_EPISODES = 1_000_000
 
 
-def episode_count(text: str) -> int:
-    """A number of episodes: an integer in [1, :data:`MAX_EPISODES`] (argparse type)."""
-    value = _integer(text)
-    if not 1 <= value <= MAX_EPISODES:
-        raise argparse.ArgumentTypeError(f"must be an integer in [1, {MAX_EPISODES:,}], got {text!r}")
-    return value
+def positive_int(text: str) -> int:
+    """An integer in [1, :data:`MAX_COUNT`] (argparse type)."""
+    return _integer(text, 1, MAX_COUNT)
 
 
 def nonnegative_int(text: str) -> int:
-    """An integer >= 0 (argparse type)."""
-    value = _integer(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}")
-    return value
+    """An integer in [0, :data:`MAX_COUNT`] (argparse type)."""
+    return _integer(text, 0, MAX_COUNT)
+
+
+def seed_int(text: str) -> int:
+    """A seed: an integer in [0, :data:`MAX_SEED`] (argparse type)."""
+    return _integer(text, 0, MAX_SEED)
+
+
+def episode_count(text: str) -> int:
+    """A number of episodes: an integer in [1, :data:`MAX_EPISODES`] (argparse type)."""
+    return _integer(text, 1, MAX_EPISODES)
+
+
+def output_path(text: str) -> Path:
+    """A path to write to: not empty (an empty ``--out ""`` would silently mean the current folder)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError(f"must be a path, got {text!r}")
+    return Path(text)
 
 
 def _finite_float(text: str, zero_allowed: bool) -> float:
@@ -99,8 +115,18 @@ def nonnegative_float(text: str) -> float:
     return _finite_float(text, zero_allowed=True)
 
 
-def check_writable_file(path: str | Path | None, option: str) -> None:
-    """Refuse an output file whose folder does not exist (before a long computation would fail to write it)."""
+def _probe(folder: Path, option: str) -> None:
+    """Refuse a folder where no file can be made (tried with a temporary one, removed at once)."""
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as exc:
+        raise CommandError(f"{option}: cannot write in {folder} ({exc.strerror or exc})") from None
+
+
+def check_writable_file(path: str | Path | None, option: str, overwrite: bool = False) -> None:
+    """Refuse an output file whose folder does not exist or cannot be written, a folder, or (unless ``overwrite``)
+    an existing file: before a long computation would fail to write it, or replace a user's file."""
     if path is None:
         return
     folder = Path(path).expanduser().resolve().parent
@@ -108,6 +134,23 @@ def check_writable_file(path: str | Path | None, option: str) -> None:
         raise CommandError(f"{option}: the folder {folder} does not exist")
     if Path(path).is_dir():
         raise CommandError(f"{option}: {path} is a folder, not a file")
+    if Path(path).exists() and not overwrite:
+        raise CommandError(f"{option}: {path} exists: choose another path, or --overwrite")
+    _probe(folder, option)
+
+
+def check_writable_folder(path: str | Path, option: str = "--out") -> None:
+    """Refuse an output folder that is a file, or whose nearest existing ancestor cannot be written (before
+    anything is computed; the folder itself is created only when the results are written)."""
+    path = Path(path).expanduser()
+    if path.exists() and not path.is_dir():
+        raise CommandError(f"{option} {path} is a file, not a folder")
+    anchor = path.resolve()
+    while not anchor.exists():
+        anchor = anchor.parent
+    if not anchor.is_dir():
+        raise CommandError(f"{option} {path}: {anchor} is a file, not a folder")
+    _probe(anchor, option)
 
 
 def write_outputs(out: str | Path, produce: Callable[[Path], _T], overwrite: bool = False) -> _T:
@@ -123,10 +166,11 @@ def write_outputs(out: str | Path, produce: Callable[[Path], _T], overwrite: boo
     :param overwrite: replace files that differ.
     """
     out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise CommandError(f"--out {out} is a file, not a folder")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=out.parent, prefix=f".{out.name}-") as tmp:
+    check_writable_folder(out)
+    anchor = out.resolve().parent  # (the staging folder beside out, or in its nearest existing ancestor)
+    while not anchor.exists():
+        anchor = anchor.parent
+    with tempfile.TemporaryDirectory(dir=anchor, prefix=f".{out.name}-") as tmp:
         staging = Path(tmp)
         result = produce(staging)
         files = sorted(p.relative_to(staging) for p in staging.rglob("*") if p.is_file())

@@ -24,7 +24,7 @@ import numpy as np
 from puma_impedance_env.reporting import format_value, markdown_table, write_json
 
 from ..registry import CONTROLLERS, make_controller
-from .options import nonnegative_int, write_outputs
+from .options import output_path, seed_int, write_outputs
 
 __all__ = ["RUNS", "CLAIMS", "run_reproduction", "verdicts", "add_parser"]
 
@@ -312,8 +312,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         description=f"The paper's scenario (section 4) under each controller of the reproduction: {runs}. "
         "Writes the figures, metrics.md and metrics.json into OUT.",
     )
-    p.add_argument("--out", default="docs/reproduction", help="output directory (default: %(default)s)")
-    p.add_argument("--seed", type=nonnegative_int, default=0,
+    p.add_argument("--out", type=output_path, default="docs/reproduction", help="output directory (default: %(default)s)")
+    p.add_argument("--seed", type=seed_int, default=0,
                    help="reset seed (default: %(default)s; the nominal scenario is deterministic)")  # fmt: skip
     p.add_argument("--overwrite", action="store_true",
                    help="replace results in OUT that differ from the new ones (by default an OUT whose files would "

@@ -57,7 +57,7 @@ from puma_impedance_env.reporting import (
 
 from ..registry import CONTROLLERS, make_controller
 from .jobs import EXECUTORS, run_jobs
-from .options import episode_count, nonnegative_int, positive_float, positive_int, write_outputs
+from .options import CommandError, episode_count, output_path, positive_float, positive_int, seed_int, write_outputs
 
 __all__ = [
     "STUDY",
@@ -175,9 +175,10 @@ def run_chunk(chunk: Chunk) -> list[dict[str, Any]]:
     from puma_impedance_env import PumaImpedanceVectorEnv
     from puma_impedance_env.evaluation import episode_metrics, reference_positions_batch, run_batched_episodes
 
-    # a batch of one rounds differently from wider ones (NumPy's and BLAS's kernels for a dimension of 1): a lone
-    # episode runs beside a copy of itself, so that no episode's result depends on the width of its chunk
-    seeds = chunk.seeds if len(chunk.seeds) > 1 else chunk.seeds * 2
+    # NumPy's and BLAS's kernels round a batch row by row alike only in pairs (a lone row, or the last of an odd
+    # batch, takes another path): an odd chunk runs with a copy of its last episode beside it, so that no
+    # episode's result depends on the width of its chunk
+    seeds = chunk.seeds + chunk.seeds[-1:] * (len(chunk.seeds) % 2)
     venv = PumaImpedanceVectorEnv(
         len(seeds),
         autoreset_mode=AutoresetMode.DISABLED,
@@ -223,11 +224,12 @@ def plan_chunks(
 
 
 def _events(row: dict[str, Any], force_bound: float, error_bound: float) -> dict[str, bool]:
+    """An episode's failures; a value that is not finite counts as beyond its bound (``not value <= bound``)."""
     return {
         "terminated": bool(row["termination_reason"]),
-        "saturating": row["max_saturation_percent"] > SATURATION_LIMIT,
-        "force_above": row["peak_force"] > force_bound,
-        "error_above": row["tracking_error"] > error_bound,
+        "saturating": not row["max_saturation_percent"] <= SATURATION_LIMIT,
+        "force_above": not row["peak_force"] <= force_bound,
+        "error_above": not row["tracking_error"] <= error_bound,
     }
 
 
@@ -246,9 +248,10 @@ def summarize(rows: Sequence[dict[str, Any]], force_bound: float, error_bound: f
     events = [_events(r, force_bound, error_bound) for r in rows]
     for key, _ in FAILURES:
         out["failures"][key] = clopper_pearson(sum(e[key] for e in events), len(events)).as_dict()
-    error = [r["tracking_error"] for r in rows]
+    finite = [r for r in rows if math.isfinite(r["tracking_error"])]  # (the others count as failures above)
+    error = [r["tracking_error"] for r in finite]
     for key, _ in PARAMETERS:
-        out["rank_correlation"][key] = rank_correlation([r[key] for r in rows], error)
+        out["rank_correlation"][key] = rank_correlation([r[key] for r in finite], error)
     failed = [any(e.values()) for e in events]
     out["failure_by_range"] = failure_by_range(rows, failed, bins)
     out["failure_onset"] = failure_onset(rows, failed)
@@ -283,7 +286,8 @@ def failure_by_range(rows: Sequence[dict[str, Any]], failed: Sequence[bool], bin
         values = np.array([r[key] for r in rows], dtype=float)
         order = np.argsort(values, kind="stable")
         groups = []
-        for part in np.array_split(order, min(bins, n)):
+        # (a parameter held constant is one group: splitting its episodes would only split them by seed)
+        for part in np.array_split(order, 1 if np.all(values == values[0]) else min(bins, n)):
             if len(part) == 0:
                 continue
             k = int(sum(failed[i] for i in part.tolist()))
@@ -324,7 +328,7 @@ def run_robustness(
     :param force_bound: the peak-force failure bound (N).
     :param error_bound: the failure bound on the RMS tracking error (m).
     :param progress: a progress bar over the jobs.
-    :param range_bins: groups of the failure probability against each parameter.
+    :param range_bins: groups of the failure probability against each parameter (at most ``episodes``).
     """
     from puma_impedance_env import DomainRandomization, SensorNoise
 
@@ -332,6 +336,9 @@ def run_robustness(
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     if chunk_size < 1:
         raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
+    if isinstance(range_bins, bool) or not isinstance(range_bins, int) or range_bins < 1:
+        raise ValueError(f"range_bins must be an integer >= 1, got {range_bins!r}")
+    range_bins = min(range_bins, episodes)  # (the groups are of at least one episode; the record says how many)
     if noise not in NOISE_SETTINGS:
         raise ValueError(f"noise must be 'off', 'on' or 'both', got {noise!r}")
     unknown = [c for c in controllers if c not in CONTROLLERS]
@@ -551,15 +558,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="controllers on randomized plants (model uncertainty): tails, failure probabilities, what drives the error",
         description=__doc__.split("\n\n")[1].replace("\n", " "),
     )
-    p.add_argument("--out", default="docs/robustness", help="output directory (default: %(default)s)")
+    p.add_argument("--out", type=output_path, default="docs/robustness", help="output directory (default: %(default)s)")
     p.add_argument("--episodes", type=episode_count, default=DEFAULT_EPISODES,
                    help="episodes (plants) per controller and noise setting (default: %(default)s)")  # fmt: skip
-    p.add_argument("--seed", type=nonnegative_int, default=DEFAULT_SEED, help="first reset seed (default: %(default)s)")
+    p.add_argument("--seed", type=seed_int, default=DEFAULT_SEED, help="first reset seed (default: %(default)s)")
     p.add_argument("--noise", choices=NOISE_SETTINGS, default="both", help="sensor noise setting(s) (default: %(default)s)")
     p.add_argument("--controllers", default=",".join(STUDY),
                    help=f"registered controllers, comma-separated (default: %(default)s; known: {', '.join(CONTROLLERS)})")  # fmt: skip
     p.add_argument("--chunk-size", type=positive_int, default=DEFAULT_CHUNK, help="episodes per batched job (default: %(default)s)")
-    p.add_argument("--executor", choices=EXECUTORS, default="serial", help="run the jobs in process or through Ray (default: %(default)s)")
+    p.add_argument("--executor", choices=EXECUTORS, default=None,
+                   help="run the jobs in process or through Ray (default: serial, or ray with --workers or --address)")
     p.add_argument("--workers", type=positive_int, default=None, help="CPUs of a local Ray cluster (implies --executor ray)")
     p.add_argument("--address", default=None, help="an existing Ray cluster to spread the jobs over (implies --executor ray)")
     p.add_argument("--force-bound", type=positive_float, default=DEFAULT_FORCE_BOUND, help="failure bound on the peak force, N (default: %(default)s)")
@@ -588,7 +596,11 @@ def _main(args: argparse.Namespace) -> int:
         if value is not None:
             overrides[name] = value
     controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
-    executor = "ray" if (args.workers or args.address) else args.executor
+    if args.address is not None and args.workers is not None:
+        raise CommandError("--workers sizes a local Ray cluster: not with --address (the cluster's CPUs serve)")
+    if args.executor == "serial" and (args.workers or args.address):
+        raise CommandError(f"--executor serial runs in process: not with {'--workers' if args.workers else '--address'}")
+    executor = "ray" if (args.workers or args.address) else (args.executor or "serial")
     out = Path(args.out)
     payload = write_outputs(out, lambda folder: run_robustness(
         folder, args.episodes, args.seed, args.noise, overrides, controllers, args.chunk_size, executor, args.address,
