@@ -46,7 +46,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import shutil
 import tempfile
 import time
@@ -56,6 +55,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from controllers.experiments.jobs import run_jobs
 from puma_impedance_env.reporting import Estimate, mean_ci
 
 from .envs import (
@@ -494,48 +494,17 @@ def _dispatch(config: CompareConfig, jobs: Sequence[Job], log: Callable[[str], N
         log(f"compare: reusing {reused} finished job(s) of an interrupted run ({store.folder})")
     todo = [i for i, r in enumerate(results) if r is None]
     done_count = reused
-    if config.executor == "serial" or not todo:
-        for i in todo:
-            results[i] = run_job(jobs[i])
-            store.save(jobs[i], results[i])
-            done_count += 1
-            log(f"[{done_count}/{len(jobs)}] {jobs[i].name} done")
-        return [r for r in results if r is not None]
-    try:
-        import ray
-    except ImportError as exc:
-        raise ValueError("compare through Ray needs ray: pip install 'puma-impedance[rl]' (or use --executor serial)") from exc
-    started_here = not ray.is_initialized()
-    if started_here:
-        if config.address is not None:
-            from controllers.experiments.jobs import check_ray_address
 
-            check_ray_address(config.address)
-        if config.address is None:
-            # local workers import this checkout even when it is not installed
-            root = str(Path(__file__).resolve().parent.parent)
-            os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p)
-        ray.init(
-            address="local" if config.address is None else config.address,  # (local: a new instance, even beside a running cluster)
-            num_cpus=config.num_cpus if config.address is None else None,
-            include_dashboard=False,
-            logging_level="warning",
-            log_to_driver=False,
-        )
-    try:
-        remote = ray.remote(num_cpus=1)(run_job)
-        pending = {remote.remote(jobs[i]): i for i in todo}
-        while pending:
-            done, _ = ray.wait(list(pending), num_returns=1)
-            i = pending.pop(done[0])
-            results[i] = ray.get(done[0])
-            store.save(jobs[i], results[i])
-            done_count += 1
-            log(f"[{done_count}/{len(jobs)}] {jobs[i].name} done")
-        return [r for r in results if r is not None]
-    finally:
-        if started_here:
-            ray.shutdown()
+    def arrived(k: int, result: dict[str, Any]) -> None:
+        nonlocal done_count
+        i = todo[k]
+        results[i] = result
+        store.save(jobs[i], result)
+        done_count += 1
+        log(f"[{done_count}/{len(jobs)}] {jobs[i].name} done")
+
+    run_jobs(run_job, [jobs[i] for i in todo], config.executor, config.address, config.num_cpus, on_result=arrived)
+    return [r for r in results if r is not None]
 
 
 # --- statistics ------------------------------------------------------------------------------------

@@ -4,7 +4,7 @@ Both envs are stepped in the same process, interleaved in short blocks, each blo
 timed separately; the script prints the median steps/s of each and their ratio
 (medians of interleaved blocks are robust to the machine's drifting load).
 
-    python benchmarks/bench_step.py [--blocks 30] [--steps 2000] [--json out.json]
+    python benchmarks/bench_step.py [--blocks 30] [--steps 2000] [--json out.json] [--overwrite]
 """
 
 from __future__ import annotations
@@ -17,6 +17,8 @@ import time
 
 import gymnasium as gym
 import numpy as np
+
+from controllers.experiments.options import check_writable_file, run_script, write_file
 
 
 def _block(env: gym.Env, actions: np.ndarray) -> float:
@@ -41,7 +43,9 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--blocks", type=int, default=30, help="interleaved timing blocks per env")
     parser.add_argument("--steps", type=int, default=2000, help="steps per block")
     parser.add_argument("--json", default=None, help="also write the results to this JSON file")
+    parser.add_argument("--overwrite", action="store_true", help="replace an existing output file")
     args = parser.parse_args(argv)
+    check_writable_file(args.json, "--json", args.overwrite)  # (before the timing, not after it)
 
     rng = np.random.default_rng(0)
     puma = gym.make("PumaImpedance-v0")
@@ -73,10 +77,9 @@ def main(argv: list[str] | None = None) -> dict:
         result["ratio_puma_over_reacher_throughput"] = ratio
         print(f"PumaImpedance-v0 / Reacher-v5 throughput ratio: {ratio:.2f} (>= 1 means at least as fast)")
     if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(result, fh, indent=2)
+        write_file(args.json, json.dumps(result, indent=2) + "\n", "--json", overwrite=True)
     return result
 
 
 if __name__ == "__main__":
-    main()
+    run_script(main)

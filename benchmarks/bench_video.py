@@ -6,7 +6,7 @@ the recording took (stepping, drawing and encoding, until the file is written), 
 ratio to the simulated time, and the video's duration against the simulated time.
 Needs MoviePy (``pip install "puma-impedance[video]"``).
 
-    python benchmarks/bench_video.py [--steps 4000] [--render-every N] [--out DIR] [--json out.json]
+    python benchmarks/bench_video.py [--steps 4000] [--render-every N] [--out DIR] [--json out.json] [--overwrite]
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ import gymnasium as gym
 from gymnasium.wrappers import RecordVideo
 
 from controllers import make_controller
+from controllers.experiments.options import CommandError, check_writable_file, check_writable_folder, run_script, write_file
 
 
 def record(out: Path, steps: int, render_every: int | None, seed: int = 0) -> dict:
@@ -72,7 +73,13 @@ def main(argv: list[str] | None = None) -> dict:
     )
     parser.add_argument("--out", default=None, help="keep the video in this directory (default: a temporary one)")
     parser.add_argument("--json", default=None, help="also write the results to this JSON file")
+    parser.add_argument("--overwrite", action="store_true", help="replace an existing JSON file or video")
     args = parser.parse_args(argv)
+    check_writable_file(args.json, "--json", args.overwrite)
+    if args.out is not None:
+        check_writable_folder(args.out)
+        if Path(args.out).is_dir() and any(Path(args.out).iterdir()) and not args.overwrite:
+            raise CommandError(f"--out {args.out} is not empty: choose another folder, or --overwrite")
 
     if args.out is None:
         with tempfile.TemporaryDirectory() as tmp:
@@ -86,9 +93,9 @@ def main(argv: list[str] | None = None) -> dict:
         f"({100 * (result['video_vs_simulated'] - 1):+.2f} % of the simulated time)"
     )
     if args.json:
-        Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
+        write_file(args.json, json.dumps(result, indent=2) + "\n", "--json", overwrite=True)
     return result
 
 
 if __name__ == "__main__":
-    main()
+    run_script(main)

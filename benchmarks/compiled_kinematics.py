@@ -19,7 +19,7 @@ From these: the env step with both laws compiled (the step minus the calls' meas
 savings) over the floor, against the target of 1.4.  Needs Numba (``pip install numba``),
 which the project does not depend on.
 
-    python benchmarks/compiled_kinematics.py [--json docs/bench/compiled_kinematics.json]
+    python benchmarks/compiled_kinematics.py [--json docs/bench/compiled_kinematics.json] [--overwrite]
 
 The output holds timings: it differs from run to run, like ``docs/bench/bench.json``.
 """
@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from controllers.experiments.options import check_writable_file, run_script, write_file
 from puma_impedance_env.vector_env import PumaImpedanceVectorEnv
 
 SIZES = (8, 256)
@@ -299,20 +300,21 @@ def run(repeats: int, block_seconds: float) -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--json", help="write the results here")
+    parser.add_argument("--overwrite", action="store_true", help="replace an existing output file")
     parser.add_argument("--repeats", type=int, default=15, help="interleaved blocks per case (default: %(default)s)")
     parser.add_argument("--block-seconds", type=float, default=0.1, help="seconds per block (default: %(default)s)")
     args = parser.parse_args(argv)
     if args.repeats < 1 or not args.block_seconds > 0:
         parser.error("--repeats must be >= 1 and --block-seconds > 0")
+    check_writable_file(args.json, "--json", args.overwrite)
     compiled()  # (a clear message without Numba, before anything is built)
     result = run(args.repeats, args.block_seconds)
     text = json.dumps(result, indent=1)
     print(text)
     if args.json:
-        with open(args.json, "w") as f:
-            f.write(text + "\n")
+        write_file(args.json, text + "\n", "--json", overwrite=True)
     return 0
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    run_script(main)

@@ -12,7 +12,7 @@ sensitive: a stiff contact rings and bounces, and two fine runs (64 or 128 again
 sub-steps) already differ at 1e8 N/m; they are reported beside as that floor, with a
 finer run (512 sub-steps) against the reference: how settled the reference itself is.
 
-    python benchmarks/contact_accuracy.py [--out docs/accuracy]
+    python benchmarks/contact_accuracy.py [--out docs/accuracy] [--overwrite]
 
 writes ``contact.json`` and ``contact.md`` there (no timings: the files regenerate
 identically).
@@ -29,6 +29,7 @@ import gymnasium as gym
 import numpy as np
 
 from controllers import make_controller
+from controllers.experiments.options import check_writable_folder, run_script, write_outputs
 
 STEPS = 2000
 #: (k_e, c_e): no damping, light damping, and the most damping the env accepts (MAX_WALL_DAMPING) at each stiffness
@@ -82,7 +83,10 @@ def compare(case: dict[str, Any], reference: dict[str, Any]) -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=None, help="folder for contact.json and contact.md")
+    parser.add_argument("--overwrite", action="store_true", help="replace files with different content")
     args = parser.parse_args(argv)
+    if args.out is not None:
+        check_writable_folder(args.out)
     rows = []
     for stiffness, damping in CASES:
         reference = run(stiffness, damping, REFERENCE_SUBSTEPS, contact_aware=False)
@@ -104,9 +108,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         )
     result = {"steps": STEPS, "reference_substeps": REFERENCE_SUBSTEPS, "check_substeps": CHECK_SUBSTEPS, "cases": rows}
     if args.out is not None:
-        args.out.mkdir(parents=True, exist_ok=True)
-        (args.out / "contact.json").write_text(json.dumps(result, indent=2) + "\n")
-        (args.out / "contact.md").write_text(markdown(result))
+
+        def produce(folder: Path) -> None:
+            (folder / "contact.json").write_text(json.dumps(result, indent=2) + "\n")
+            (folder / "contact.md").write_text(markdown(result))
+
+        write_outputs(args.out, produce, args.overwrite)  # (the same results are rewritten freely)
         print(f"wrote {args.out / 'contact.json'} and {args.out / 'contact.md'}")
     return result
 
@@ -137,4 +144,4 @@ def markdown(result: dict[str, Any]) -> str:
 
 
 if __name__ == "__main__":
-    main()
+    run_script(main)

@@ -6,7 +6,7 @@ pyenv, or those given), in a fresh virtual environment in a temporary folder: ``
 whether the install succeeded, whether the suite passed, and its failures and errors; no
 timings and no test counts, so the record regenerates identically while the suite passes.
 
-    python benchmarks/python_versions.py [--json docs/python_versions.json] [python3.12 ...]
+    python benchmarks/python_versions.py [--json docs/python_versions.json] [--overwrite] [python3.12 ...]
 
 Each interpreter takes an install and a run of the test suite.
 """
@@ -22,6 +22,8 @@ import sys
 import tempfile
 from pathlib import Path
 from typing import Any
+
+from controllers.experiments.options import check_writable_file, run_script, write_file
 
 ROOT = Path(__file__).resolve().parents[1]
 SUPPORTED = ("python3.11", "python3.12", "python3.13")
@@ -73,7 +75,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("interpreters", nargs="*", help=f"interpreters to check (default: those of {SUPPORTED} found)")
     parser.add_argument("--json", type=Path, default=ROOT / "docs" / "python_versions.json")
+    parser.add_argument("--overwrite", action="store_true", help="replace an existing output file")
     args = parser.parse_args(argv)
+    check_writable_file(args.json, "--json", args.overwrite)  # (before half an hour of installs)
     interpreters = args.interpreters or [path for path in map(find, SUPPORTED) if path is not None]
     if not interpreters:
         print(f"none of {SUPPORTED} found", file=sys.stderr)
@@ -83,9 +87,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{interpreter} ...", flush=True)
         results.append(check(interpreter))
         print(f"  {results[-1]}", flush=True)
-    args.json.write_text(json.dumps({"checks": results}, indent=2) + "\n")
+    write_file(args.json, json.dumps({"checks": results}, indent=2) + "\n", "--json", overwrite=True)
     return 0 if all(r.get("tests_passed") for r in results) else 1
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    run_script(main)

@@ -13,7 +13,7 @@ verification table quotes committed numbers:
   second (second order: about 4);
 * the env's energy account over that run (``track_energy``): the residual and the electrical input.
 
-    python benchmarks/verification.py [--out docs/accuracy]
+    python benchmarks/verification.py [--out docs/accuracy] [--overwrite]
 
 writes ``verification.json`` and ``verification.md`` there (no timings: they regenerate
 identically). Needs the test extra (``roboticstoolbox-python``, SciPy).
@@ -29,6 +29,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from controllers.experiments.options import check_writable_folder, run_script, write_outputs
 from puma_impedance_env.arm import PAPER_INITIAL_JOINT_POSITIONS, PumaArm
 from puma_impedance_env.integration import reference_trajectory, replay, tip_positions
 from puma_impedance_env.plant import ElectromechanicalPlant, PlantParameters
@@ -148,14 +149,19 @@ def markdown(result: dict[str, Any]) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=Path("docs/accuracy"), help="folder of verification.json/.md")
+    parser.add_argument("--overwrite", action="store_true", help="replace files with different content")
     args = parser.parse_args(argv)
+    check_writable_folder(args.out)
     result = run()
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "verification.json").write_text(json.dumps(result, indent=2, allow_nan=False) + "\n")
-    (args.out / "verification.md").write_text(markdown(result))
+
+    def produce(folder: Path) -> None:
+        (folder / "verification.json").write_text(json.dumps(result, indent=2, allow_nan=False) + "\n")
+        (folder / "verification.md").write_text(markdown(result))
+
+    write_outputs(args.out, produce, args.overwrite)  # (the same results are rewritten freely)
     print(markdown(result))
     return 0
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    run_script(main)

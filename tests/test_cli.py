@@ -299,3 +299,65 @@ def test_run_json_readers_refuse_what_is_not_a_run_record(tmp_path) -> None:
     (tmp_path / "run.json").write_text(json.dumps(old))
     info = RunInfo.read(tmp_path / "run.json")
     assert info.status == "complete" and info.timesteps == 5
+
+
+def test_write_file_keeps_a_different_file_unless_asked(tmp_path) -> None:
+    from controllers.experiments.options import CommandError, write_file
+
+    path = tmp_path / "out.json"
+    write_file(path, "one\n", "--json")
+    write_file(path, "one\n", "--json")  # (the same content is regenerated freely)
+    with pytest.raises(CommandError, match="--json.*different content"):
+        write_file(path, "two\n", "--json")
+    assert path.read_text() == "one\n"
+    write_file(path, "two\n", "--json", overwrite=True)
+    assert path.read_text() == "two\n" and [p.name for p in tmp_path.iterdir()] == ["out.json"]  # (no staging file left)
+    with pytest.raises(CommandError, match="does not exist"):
+        write_file(tmp_path / "missing" / "x.json", "x", "--json")
+
+
+@pytest.mark.parametrize("script, option", [("bench_step.py", "--json"), ("compiled_kinematics.py", "--json"), ("python_versions.py", "--json")])
+def test_timing_benchmarks_refuse_to_replace_a_result_before_they_run(tmp_path, script, option) -> None:
+    """A benchmark whose output differs on every run refuses an existing file at once (not after the run), in one line."""
+    from pathlib import Path
+
+    existing = tmp_path / "result.json"
+    existing.write_text("{}\n")
+    root = Path(__file__).resolve().parents[1]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(root), os.environ.get("PYTHONPATH")]))}
+    done = subprocess.run([sys.executable, str(root / "benchmarks" / script), option, str(existing)], capture_output=True,
+                          text=True, timeout=300, env=env)  # fmt: skip
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.strip().count("\n") == 0 and "exists" in done.stderr and "--overwrite" in done.stderr, done.stderr
+    assert existing.read_text() == "{}\n"
+
+
+def test_run_jobs_reports_each_result_as_it_arrives_and_keeps_the_jobs_order() -> None:
+    from controllers.experiments.jobs import run_jobs
+
+    seen: list[tuple[int, int]] = []
+    lines: list[str] = []
+    out = run_jobs(abs, [-3, 1, -2], on_result=lambda i, r: seen.append((i, r)), describe=str, log=lines.append)
+    assert out == [3, 1, 2] and seen == [(0, 3), (1, 1), (2, 2)]
+    assert lines == ["[1/3] -3 done", "[2/3] 1 done", "[3/3] -2 done"]
+    assert run_jobs(abs, [], executor="ray") == []  # (nothing to run: no cluster is started)
+
+
+def test_compare_algo_budgets_merge_into_the_preset(monkeypatch, tmp_path) -> None:
+    """``--timesteps sac=100`` changes SAC's budget only; the other algorithms keep the preset's."""
+    import agents.compare
+    from agents.compare import QUICK
+
+    seen = {}
+    monkeypatch.setattr(agents.compare, "run_compare", lambda config, overwrite: seen.setdefault("config", config))
+    assert main(["compare", "--quick", "--timesteps", "sac=100", "--eval-freq", "ppo=50", "--out", str(tmp_path / "c")]) == 0
+    config = seen["config"]
+    assert config.algos == tuple(QUICK["algos"]) and "ppo" in config.algos and "sac" in config.algos
+    assert config.timesteps == {**{a: QUICK["timesteps"][a] for a in config.algos}, "sac": 100}
+    assert config.eval_freq == {**{a: QUICK["eval_freq"][a] for a in config.algos}, "ppo": 50}
+    seen.clear()
+    assert main(["compare", "--quick", "--timesteps", "300", "--out", str(tmp_path / "c")]) == 0
+    assert set(seen["config"].timesteps.values()) == {300}
+    stray = [a for a in ("sac", "td3", "ppo") if a not in QUICK["algos"]]
+    if stray:  # an algorithm the study does not train is refused, not ignored
+        assert main(["compare", "--quick", "--timesteps", f"{stray[0]}=100", "--out", str(tmp_path / "c")]) == 2

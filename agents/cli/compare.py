@@ -8,7 +8,7 @@ from typing import Any
 
 from agents.compare import DEFAULT, GRID_ALGOS, GRID_BASES, PARTIAL, QUICK, VARIANTS, CompareConfig
 from agents.envs import CONDITIONS, HELD_OUT_CONDITIONS, TRAINING_CONDITIONS
-from controllers.experiments.options import episode_count, output_path, positive_int
+from controllers.experiments.options import CommandError, episode_count, output_path, positive_int
 
 from ._common import parse_overrides, parse_seeds
 
@@ -95,9 +95,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help=f"bases that also get the smooth variant; empty: none {_both('smooth_bases', _names)}")
     p.add_argument("--seeds", type=parse_seeds, default=None, help=f"training seeds {_both('seeds', _names)}")
     p.add_argument("--timesteps", type=_algo_numbers, default=None,
-                   help=f"agent steps per run, N or ALGO=N,... {_both('timesteps', _per_algo)}")
+                   help=f"agent steps per run, N (every algorithm) or ALGO=N,... (the others keep the preset's) "
+                        f"{_both('timesteps', _per_algo)}")
     p.add_argument("--eval-freq", type=_algo_numbers, default=None,
-                   help=f"agent steps between learning-curve points, N or ALGO=N,... {_both('eval_freq', _per_algo)}")
+                   help=f"agent steps between learning-curve points, N or ALGO=N,... (the others keep the preset's) "
+                        f"{_both('eval_freq', _per_algo)}")
     p.add_argument("--episodes", type=episode_count, default=None,
                    help=f"evaluation episodes of the randomized condition {_both('episodes')}")
     p.add_argument("--n-envs", type=positive_int, default=None, help=f"batched training envs {_both('n_envs')}")
@@ -117,7 +119,13 @@ def run(args: argparse.Namespace) -> int:
     overrides = {algo: dict(values) for algo, values in preset.pop("overrides").items()}
     for key in ("algos", "bases", "trainings", "smooth_bases", "seeds", "timesteps", "eval_freq", "episodes", "n_envs"):
         value = getattr(args, key)
-        if value is not None:
+        if isinstance(value, dict):  # ALGO=N for some algorithms: the others keep the preset's value
+            strays = [a for a in value if a not in preset["algos"]]
+            if strays:
+                raise CommandError(f"--{key.replace('_', '-')} {', '.join(strays)}: not among the study's algorithms "
+                                   f"({', '.join(preset['algos'])}); add it with --algos")  # fmt: skip
+            preset[key] = {**preset[key], **value}
+        elif value is not None:
             preset[key] = value
     for item in args.overrides:  # ALGO:KEY=VALUE for one algorithm, KEY=VALUE for every algorithm of the study
         head, sep, rest = item.partition(":")

@@ -51,6 +51,7 @@ def run_jobs(
     progress: bool = False,
     describe: Callable[[Any], str] | None = None,
     log: Callable[[str], None] | None = None,
+    on_result: Callable[[int, Any], None] | None = None,
 ) -> list[Any]:
     """``[fn(job) for job in jobs]``, in process or as Ray tasks (one CPU each).
 
@@ -62,6 +63,8 @@ def run_jobs(
     :param progress: show a progress bar over the jobs (tqdm).
     :param describe: a job's name, for ``log``.
     :param log: called with one line per finished job.
+    :param on_result: called with ``(index, result)`` as soon as each job finishes (in the order they finish),
+        before ``log``: to store results of a long run as they arrive.
     """
     if address is not None:
         executor = "ray"
@@ -73,22 +76,25 @@ def run_jobs(
         from tqdm.auto import tqdm
 
         bar = tqdm(total=len(jobs), unit="job", dynamic_ncols=True)
+    out: list[Any] = [None] * len(jobs)
+    done_count = 0
 
-    def finished(i: int) -> None:
+    def finished(i: int, result: Any) -> None:
+        nonlocal done_count
+        out[i] = result
+        done_count += 1
+        if on_result is not None:
+            on_result(i, result)
         if bar is not None:
             bar.update(1)
         if log is not None and describe is not None:
-            log(f"[{done_count[0]}/{len(jobs)}] {describe(jobs[i])} done")
+            log(f"[{done_count}/{len(jobs)}] {describe(jobs[i])} done")
 
-    done_count = [0]
     try:
-        if executor == "serial":
-            results = []
+        if executor == "serial" or not jobs:
             for i, job in enumerate(jobs):
-                results.append(fn(job))
-                done_count[0] += 1
-                finished(i)
-            return results
+                finished(i, fn(job))
+            return out
         try:
             import ray
         except ImportError as exc:
@@ -108,13 +114,10 @@ def run_jobs(
         try:
             remote = ray.remote(num_cpus=1)(fn)
             pending = {remote.remote(job): i for i, job in enumerate(jobs)}
-            out: list[Any] = [None] * len(jobs)
             while pending:
                 ready, _ = ray.wait(list(pending), num_returns=1)
                 i = pending.pop(ready[0])
-                out[i] = ray.get(ready[0])
-                done_count[0] += 1
-                finished(i)
+                finished(i, ray.get(ready[0]))
             return out
         finally:
             if started_here:

@@ -14,7 +14,7 @@ import math
 import os
 import tempfile
 from pathlib import Path
-from typing import Callable, TypeVar
+from typing import Any, Callable, NoReturn, TypeVar
 
 _T = TypeVar("_T")
 
@@ -34,6 +34,8 @@ __all__ = [
     "check_writable_file",
     "check_writable_folder",
     "write_outputs",
+    "write_file",
+    "run_script",
 ]
 
 
@@ -185,3 +187,36 @@ def write_outputs(out: str | Path, produce: Callable[[Path], _T], overwrite: boo
             target.parent.mkdir(parents=True, exist_ok=True)
             os.replace(staging / rel, target)
     return result
+
+
+def write_file(path: str | Path, text: str, option: str, overwrite: bool = False) -> None:
+    """Write ``text`` to the file ``path``, atomically. An existing file is replaced only if it holds the same text
+    (regenerating a committed output loses nothing) or with ``overwrite``; otherwise :class:`CommandError` names it
+    and nothing is written.
+
+    :param path: the file (its folder must exist).
+    :param text: its new content.
+    :param option: the option that named the file, for the message.
+    :param overwrite: replace a file that differs.
+    """
+    path = Path(path)
+    check_writable_file(path, option, overwrite=True)
+    if path.is_file() and not overwrite and path.read_text() != text:
+        raise CommandError(f"{option}: {path} exists with different content: nothing written; choose another path, or --overwrite")
+    with tempfile.NamedTemporaryFile("w", dir=path.resolve().parent, prefix=f".{path.name}-", delete=False) as fh:
+        fh.write(text)
+    os.replace(fh.name, path)
+
+
+def run_script(main: Callable[[], Any]) -> NoReturn:
+    """Run a benchmark script's ``main()`` and exit: a user error (:class:`CommandError`, e.g. an output file it
+    must not replace) as one line on stderr and status 2, not a traceback; else ``main``'s integer status (0 for
+    any other return)."""
+    import sys
+
+    try:
+        status = main()
+    except CommandError as exc:
+        print(f"{Path(sys.argv[0]).name}: error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
+    raise SystemExit(status if isinstance(status, int) else 0)
