@@ -36,7 +36,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from controllers.experiments.options import check_writable_file, output_path, positive_float, positive_int
+from controllers.experiments.options import check_writable_file, output_path, positive_float, positive_int, write_file
 from controllers.experiments.robustness import DEFAULT_CHUNK
 
 __all__ = ["add_parser", "run", "run_bench", "TARGETS"]
@@ -149,8 +149,7 @@ def run(args: argparse.Namespace) -> int:
     )
     print(format_table(result))
     if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(result, fh, indent=2)
+        write_file(args.json, json.dumps(result, indent=2), "--json", overwrite=True)  # (checked above; atomic)
         print(f"wrote {args.json}")
     if args.plot:
         plot(result, args.plot)
