@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import sys
 import tempfile
 from pathlib import Path
 from typing import Any, Callable, NoReturn, TypeVar
@@ -212,8 +213,6 @@ def run_script(main: Callable[[], Any]) -> NoReturn:
     """Run a benchmark script's ``main()`` and exit: a user error (:class:`CommandError`, e.g. an output file it
     must not replace) as one line on stderr and status 2, not a traceback; else ``main``'s integer status (0 for
     any other return)."""
-    import sys
-
     try:
         status = main()
     except CommandError as exc:
