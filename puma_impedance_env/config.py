@@ -152,8 +152,9 @@ class EnvConfig:
             )
         self.target_impedance.discretize(self.control_period)  # (refuses a discretization that is not finite)
         if self.randomization is not None:
-            self.randomization.check(PlantParameters(motor=self.motor, wall=self.wall))
+            self.randomization.check(PlantParameters(motor=self.motor, wall=self.wall), self.links)
         set_(self, "_fingerprint", None)
+        set_(self, "_state_fingerprint", None)
 
     # --- construction from the env's keyword arguments -----------------------------------------
     @classmethod
@@ -225,10 +226,23 @@ class EnvConfig:
         """A digest of every parameter value: equal configs have equal fingerprints."""
         fp = self._fingerprint  # type: ignore[attr-defined]
         if fp is None:
-            text = repr(tuple((f.name, _canonical(getattr(self, f.name))) for f in fields(self)))
-            fp = hashlib.sha256(text.encode()).hexdigest()[:20]
+            fp = self._digest(())
             object.__setattr__(self, "_fingerprint", fp)
         return fp
+
+    @property
+    def state_fingerprint(self) -> str:
+        """A digest of the parameters a snapshot's continuation depends on: all but ``reward_weights``, which weigh the
+        reward and not the dynamics (a snapshot continues on an env whose weights were changed, under its weights)."""
+        fp = self._state_fingerprint  # type: ignore[attr-defined]
+        if fp is None:
+            fp = self._digest(("reward_weights",))
+            object.__setattr__(self, "_state_fingerprint", fp)
+        return fp
+
+    def _digest(self, leave_out: tuple[str, ...]) -> str:
+        text = repr(tuple((f.name, _canonical(getattr(self, f.name))) for f in fields(self) if f.name not in leave_out))
+        return hashlib.sha256(text.encode()).hexdigest()[:20]
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, EnvConfig):
@@ -245,6 +259,7 @@ class EnvConfig:
         for name, value in state.items():
             object.__setattr__(self, name, value)
         object.__setattr__(self, "_fingerprint", None)
+        object.__setattr__(self, "_state_fingerprint", None)
 
     def describe_difference(self, other: "EnvConfig") -> str:
         """The parameters in which two configs differ, for error messages."""

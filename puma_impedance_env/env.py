@@ -8,6 +8,7 @@ kernel and the modules of the parts it composes.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any, Sequence
 
 import gymnasium as gym
@@ -188,9 +189,10 @@ class PumaImpedanceEnv(ConfigParameters, gym.Env[np.ndarray, np.ndarray]):
 
     ``get_state()`` returns an :class:`~puma_impedance_env.simulator.EnvState` (a plain,
     picklable snapshot: plant and impedance state, counters, the generator and noise
-    stream, the episode's plant); ``set_state(snapshot)`` continues from it bit for bit,
-    on this env or on a fresh one made with the same arguments (for planning, shooting,
-    tree search).  ``copy.deepcopy`` and ``pickle`` of the env go through the same
+    stream, the episode's plant, and the picture's trail and schedule when rendering);
+    ``set_state(snapshot)`` continues from it bit for bit, on this env or on a fresh one
+    made with the same arguments (the reward weights may differ: the rewards follow the
+    env's own), for planning, shooting, tree search.  ``copy.deepcopy`` and ``pickle`` of the env go through the same
     snapshot, so a copy continues exactly as the original.  On a ``gym.make`` env use
     :func:`puma_impedance_env.get_state` / :func:`puma_impedance_env.set_state`, which
     also carry the ``TimeLimit``'s step count.
@@ -249,6 +251,7 @@ class PumaImpedanceEnv(ConfigParameters, gym.Env[np.ndarray, np.ndarray]):
         self.obs_index: dict[str, slice] = dict(OBS_INDEX)
         """name -> slice of the observation."""
         self._renderer: Any = None
+        self._picture: dict[str, Any] | None = None  # a restored picture, for the renderer not built yet
 
     # --- handles of the kernel ----------------------------------------------------------------------
     arm: PumaArm = property(lambda self: self.simulator.arm)  # type: ignore[assignment]
@@ -264,6 +267,9 @@ class PumaImpedanceEnv(ConfigParameters, gym.Env[np.ndarray, np.ndarray]):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         self.simulator.reset(self.np_random, self.np_random_seed)
+        self._picture = None
+        if self._renderer is not None:
+            self._renderer.clear_trail()
         info = self._info()
         info["plant_parameters"] = self.simulator.parameters.as_dict()
         return self.simulator.signals.astype(np.float32), info
@@ -311,7 +317,9 @@ class PumaImpedanceEnv(ConfigParameters, gym.Env[np.ndarray, np.ndarray]):
 
         :raises RuntimeError: before the first reset.
         """
-        return self.simulator.get_state()
+        state = self.simulator.get_state()
+        picture = self._renderer.picture_state() if self._renderer is not None else self._picture
+        return state if picture is None else replace(state, picture=picture)
 
     def set_state(self, state: EnvState) -> None:
         """Continue from ``state``, a snapshot of this env or of one made with the same arguments.
@@ -323,7 +331,9 @@ class PumaImpedanceEnv(ConfigParameters, gym.Env[np.ndarray, np.ndarray]):
             self.np_random = rng
             self._np_random_seed = -1 if state.rng_seed is None else state.rng_seed
         if self._renderer is not None:
-            self._renderer.clear_trail()
+            self._renderer.set_picture_state(state.picture)
+        else:
+            self._picture = state.picture
 
     def __reduce__(self) -> tuple[Any, ...]:
         """Copies and pickles rebuild the env from its arguments and continue from its snapshot."""
@@ -349,6 +359,8 @@ class PumaImpedanceEnv(ConfigParameters, gym.Env[np.ndarray, np.ndarray]):
                 sim.arm, self.config.trajectory, human=self.render_mode == "human",
                 frame_interval=self.render_every * self.config.dt,
             )  # fmt: skip
+            self._renderer.set_picture_state(self._picture)
+            self._picture = None
         plant = sim.plant
         return self._renderer.draw(plant.q, plant.tip_position, plant.wall.position, plant.force, sim.time)
 

@@ -17,15 +17,27 @@ one way the noise is drawn, for one env or for N (each from its own generator).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, fields, replace
 from typing import Any
 
 import numpy as np
 
+from .arm import DHLink
 from .plant import PlantParameters
 from .validation import coerce_dataclass, real_number, real_pair
 
 __all__ = ["DomainRandomization", "SensorNoise", "NoiseStreams", "NoiseState", "RANDOMIZATION_LIMITS", "NOISE_LIMITS"]
+
+
+def _check_scaled_links(links: Sequence[DHLink], scale: np.ndarray) -> None:
+    """Refuse factors that take a link's mass or principal moments (scaled together, as the plant scales them)
+    out of :data:`~puma_impedance_env.arm.LINK_LIMITS`."""
+    for i, (link, s) in enumerate(zip(links, scale), start=1):
+        try:
+            replace(link, mass=float(s) * link.mass, inertia=tuple(float(s) * v for v in link.inertia))
+        except ValueError as exc:
+            raise ValueError(f"link {i} ({link.mass:g} kg scaled by {float(s):g}): {exc}") from None
 
 
 #: allowed range of each randomization field: (minimum, maximum, unit); minimum None: > 0 (a relative factor)
@@ -113,13 +125,15 @@ class DomainRandomization:
         )
         return PlantParameters(motor=motor, wall=wall, link_mass_scale=link_scale)
 
-    def check(self, nominal: PlantParameters) -> None:
+    def check(self, nominal: PlantParameters, links: Sequence[DHLink] = ()) -> None:
         """Refuse ranges that can draw a plant outside the parameters' own ranges.
 
         The fields act on different parameters, each monotonic in its factor, so the
         extreme draws are the ends of each range: the plant of each end (the other
         fields neutral) is built and checked.
 
+        :param links: the arm's links, whose masses and inertias the ``link_mass`` factors scale (each within
+            :data:`~puma_impedance_env.arm.LINK_LIMITS` after scaling).
         :raises ValueError: naming ``randomization.<field>``, the range and the parameter it takes out of range.
         """
         for f in fields(self):
@@ -131,6 +145,8 @@ class DomainRandomization:
                 draws[f.name] = np.full_like(draws[f.name], end)
                 try:
                     self.plant(nominal, draws)
+                    if f.name == "link_mass":
+                        _check_scaled_links(links, nominal.link_mass_scale * end)
                 except ValueError as exc:
                     raise ValueError(
                         f"randomization.{f.name} = {rng_range} can draw a plant out of range at {end:g}: {exc}"

@@ -102,6 +102,7 @@ class PumaRenderer:
         self._last_time = -1.0
         self._frame: np.ndarray | None = None
         self._frame_time = -np.inf
+        self._drawn: tuple[Any, ...] | None = None  # the last drawing's inputs (a restored picture's frame is redrawn from them)
         self._wall: Any = None
         self._wall_position: float | None = None
         self._background: Any = None
@@ -148,12 +149,32 @@ class PumaRenderer:
 
     # --- drawing ------------------------------------------------------------------------------------
     def clear_trail(self) -> None:
-        """Forget the end effector's trail and the last frame (a new episode, or a restored state)."""
+        """Forget the end effector's trail and the last frame (a new episode)."""
         self._trail.clear()
         self._last_time = -1.0
         self._frame = None
         self._frame_time = -np.inf
+        self._drawn = None
         self._clock_offset = None
+
+    def picture_state(self) -> dict[str, Any] | None:
+        """What the next frames depend on besides the arm: the trail, the drawing schedule and the last drawing's
+        inputs (plain values; ``None`` before the first drawing of the episode).  An env's snapshot carries it, so a
+        restored env or a copy renders the frames the original would."""
+        if self._last_time < 0:
+            return None
+        return {"trail": np.array(self._trail), "last_time": self._last_time, "frame_time": self._frame_time,
+                "drawn": self._drawn}  # fmt: skip
+
+    def set_picture_state(self, picture: dict[str, Any] | None) -> None:
+        """Continue from a :meth:`picture_state` (``None``: a new trail)."""
+        self.clear_trail()
+        if picture is None:
+            return
+        self._trail = [np.array(point, dtype=float) for point in picture["trail"]]
+        self._last_time = float(picture["last_time"])
+        self._frame_time = float(picture["frame_time"])
+        self._drawn = picture["drawn"]
 
     def _skeleton(self, q: np.ndarray) -> np.ndarray:
         """Points along the arm: base, then per link the DH offset point and the next joint origin."""
@@ -182,13 +203,20 @@ class PumaRenderer:
         self._trail.append(np.array(tip, dtype=float))
         wall_position = float(wall_position)
         due = time >= self._frame_time + self.frame_interval - _TIME_TOLERANCE
+        if not due and self._frame is None and self._drawn is not None and not self.human:
+            self._render(*self._drawn)  # (a restored picture: the frame the original holds, from its inputs)
         if not due and wall_position == self._wall_position and (self._frame is not None or self.human):
             return None if self.human else self._frame
+        self._frame_time = time
+        self._drawn = (np.array(q, dtype=float), wall_position, float(force), float(time), len(self._trail))
+        return self._render(*self._drawn)
+
+    def _render(self, q: np.ndarray, wall_position: float, force: float, time: float, trail_length: int) -> np.ndarray | None:
+        """Draw the arm at ``q`` with the first ``trail_length`` points of the trail; the frame, or ``None`` in ``human``."""
         if wall_position != self._wall_position:
             self._set_wall(wall_position)
-        self._frame_time = time
         pts = self._skeleton(q)
-        trail = np.array(self._trail)
+        trail = np.array(self._trail[:trail_length])
         self._arm_line.set_data_3d(pts[:, 0], pts[:, 1], pts[:, 2])
         self._trail_line.set_data_3d(trail[:, 0], trail[:, 1], trail[:, 2])
         self._caption.set_text(f"t = {time:.3f} s, f = {force:.1f} N")

@@ -117,7 +117,7 @@ class EnvState:
     for sub-env ``i``); ``set_state`` continues from it on the same env, on a fresh env
     made with the same arguments, or on one sub-env of a vector env made with them.
 
-    :param config_fingerprint: :attr:`~.config.EnvConfig.fingerprint` of the env it came from.
+    :param config_fingerprint: :attr:`~.config.EnvConfig.state_fingerprint` of the env it came from.
     :param steps: steps since the episode's reset.
     :param time: ``steps * dt`` (s).
     :param plant: ``[q (rad), q' (rad/s), Ia (A)]`` (18,).
@@ -132,6 +132,9 @@ class EnvState:
     :param ended: the episode ended at the step that led here (terminated; for a vector
         sub-env also truncated): a vector sub-env set from it is reset at its next step
         (``NEXT_STEP``) or refuses to step until reset (``DISABLED``), as the original would.
+    :param picture: the picture's state when the env renders (the end effector's trail, the
+        drawing schedule: :meth:`~.rendering.PumaRenderer.picture_state`), else ``None``: an
+        env set from it renders the frames the original would.
     """
 
     config_fingerprint: str
@@ -147,6 +150,7 @@ class EnvState:
     voltage: np.ndarray
     energy: dict[str, float] | None = None
     ended: bool = False
+    picture: dict[str, Any] | None = None
 
     @property
     def observation(self) -> np.ndarray:
@@ -157,10 +161,11 @@ class EnvState:
         """Refuse a snapshot of an env with other parameters (its continuation would differ)."""
         if not isinstance(self, EnvState):  # pragma: no cover - guarded by the callers
             raise ValueError(f"{where}: expected an EnvState")
-        if self.config_fingerprint != config.fingerprint:
+        if self.config_fingerprint != config.state_fingerprint:
             raise ValueError(
-                f"{where}: the snapshot comes from an env made with other arguments "
-                f"(fingerprint {self.config_fingerprint} != {config.fingerprint}); make the env with the same arguments"
+                f"{where}: the snapshot comes from an env made with other arguments (fingerprint "
+                f"{self.config_fingerprint} != {config.state_fingerprint}); make the env with the same arguments "
+                "(reward_weights may differ)"
             )
         if np.shape(self.plant) != (18,) or np.shape(self.impedance) != (12,) or np.shape(self.signals) != (OBS_SIZE,):
             raise ValueError(f"{where}: malformed snapshot (plant (18,), impedance (12,), signals ({OBS_SIZE},))")
@@ -341,7 +346,7 @@ class Simulator:
             raise RuntimeError("get_state() before reset(): there is no episode to take a snapshot of")
         rng = self.rng
         return EnvState(
-            config_fingerprint=self.config.fingerprint,
+            config_fingerprint=self.config.state_fingerprint,
             steps=int(self.steps),
             time=self.steps * self.config.dt,
             plant=_frozen(self.plant.state),
@@ -650,7 +655,7 @@ class BatchedSimulator:
         if meters is not None:
             self._shadow[i].state[:] = self.plant.state[:, i].reshape(18)
         return EnvState(
-            config_fingerprint=self.config.fingerprint,
+            config_fingerprint=self.config.state_fingerprint,
             steps=int(self.steps[i]),
             time=int(self.steps[i]) * self.config.dt,
             plant=_frozen(self.plant.state[:, i].reshape(18)),

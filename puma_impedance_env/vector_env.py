@@ -278,6 +278,7 @@ class PumaImpedanceVectorEnv(ConfigParameters, VectorEnv):
         self._last_step: tuple[Any, ...] | None = None
         self._info_slices = [(name, OBS_INDEX[name]) for name in _VECTOR_NAMES]
         self._renderers: dict[int, Any] = {}
+        self._pictures: dict[int, dict[str, Any] | None] = {}  # restored pictures, for renderers not built yet
         self._needs_reset = True
 
     arm: PumaArm = property(lambda self: self.simulator.arm)  # type: ignore[assignment]
@@ -436,6 +437,8 @@ class PumaImpedanceVectorEnv(ConfigParameters, VectorEnv):
                 raise ValueError("the first reset must reset every sub-env (no reset_mask)")
         rows = np.flatnonzero(mask)
         self.simulator.reset(rows, [seeds[i] for i in rows.tolist()])
+        for i in rows.tolist():
+            self._set_picture(i, None)  # (a new trail)
         self._autoreset[rows] = False
         self._needs_reset = False
         self._last_step = None
@@ -623,8 +626,7 @@ class PumaImpedanceVectorEnv(ConfigParameters, VectorEnv):
             self._check_ended_allowed(np.array([ended]), "set_state(state, index)")
             self.simulator.set_state(i, state)
             self._autoreset[i] = ended
-            if i in self._renderers:
-                self._renderers[i].clear_trail()
+            self._set_picture(i, state.picture)
             return
         if not isinstance(state, VectorEnvState):
             raise ValueError(f"set_state(state) takes a VectorEnvState (from get_state()), got {type(state).__name__}")
@@ -635,8 +637,7 @@ class PumaImpedanceVectorEnv(ConfigParameters, VectorEnv):
         self._check_ended_allowed(np.asarray(state.autoreset), "set_state(state)")
         for i, sub in enumerate(state.envs):
             self.simulator.set_state(i, sub)
-        for renderer in self._renderers.values():
-            renderer.clear_trail()
+            self._set_picture(i, sub.picture)
         self._autoreset[:] = state.autoreset
         self._needs_reset = False
         self._last_step = None
@@ -651,8 +652,18 @@ class PumaImpedanceVectorEnv(ConfigParameters, VectorEnv):
             )
 
     def _sub_state(self, i: int) -> EnvState:
-        """Sub-env ``i``'s snapshot, with whether its episode ended at the last step (a pending autoreset)."""
-        return replace(self.simulator.get_state(i), ended=bool(self._autoreset[i]))
+        """Sub-env ``i``'s snapshot, with whether its episode ended at the last step (a pending autoreset) and its
+        picture's state."""
+        renderer = self._renderers.get(i)
+        picture = renderer.picture_state() if renderer is not None else self._pictures.get(i)
+        return replace(self.simulator.get_state(i), ended=bool(self._autoreset[i]), picture=picture)
+
+    def _set_picture(self, i: int, picture: dict[str, Any] | None) -> None:
+        """Sub-env ``i``'s picture continues from ``picture`` (kept for its renderer if not built yet)."""
+        if i in self._renderers:
+            self._renderers[i].set_picture_state(picture)
+        else:
+            self._pictures[i] = picture
 
     def _check_index(self, index: Any) -> int:
         if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not 0 <= index < self.num_envs:
@@ -699,6 +710,7 @@ class PumaImpedanceVectorEnv(ConfigParameters, VectorEnv):
                 renderer = self._renderers[i] = PumaRenderer(
                     sim.arm, self.config.trajectory, human=human, frame_interval=self.render_every * self.config.dt
                 )
+                renderer.set_picture_state(self._pictures.pop(i, None))
             frames.append(
                 renderer.draw(
                     plant.q[i], plant.kinematics.tip_position[i], float(plant.wall_position[i]),

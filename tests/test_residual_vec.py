@@ -37,6 +37,12 @@ def _pair(n: int, seed: int, base: Any, max_episode_steps: int, repeat: int, **k
     return ours, dummy
 
 
+def _assert_same_observation(a: np.ndarray, b: np.ndarray, where: str) -> None:
+    """float32 observations: the float32 roundings of signals that agree to about 1e-12 (batched against single
+    kinematics), so equal but for a rare flip of the last bits (a few float32 ulps; absolutely near zero)."""
+    np.testing.assert_allclose(a, b, rtol=3e-7, atol=1e-9, err_msg=where)
+
+
 def _deviation(a: dict[str, Any], b: dict[str, Any], where: str) -> float:
     """Same keys, same types, equal values (floats to TOL, relative or absolute); returns the largest deviation."""
     assert set(a) == set(b), f"{where}: {sorted(set(a) ^ set(b))}"
@@ -45,8 +51,11 @@ def _deviation(a: dict[str, Any], b: dict[str, Any], where: str) -> float:
         x = a[key]
         if isinstance(y, dict):
             worst = max(worst, _deviation(x, y, f"{where}/{key}"))
-        elif isinstance(y, (str, bool, int, np.bool_)) or (isinstance(y, np.ndarray) and y.dtype in (np.bool_, np.float32)):
-            # flags, counts, reasons; float32 observations (env and terminal agent observations) exactly
+        elif isinstance(y, np.ndarray) and y.dtype == np.float32:  # terminal agent observations
+            assert type(x) is type(y) and x.dtype == y.dtype, f"{where}: {key}: {type(x)} vs {type(y)}"
+            _assert_same_observation(x, y, f"{where}: {key}")
+        elif isinstance(y, (str, bool, int, np.bool_)) or (isinstance(y, np.ndarray) and y.dtype == np.bool_):
+            # flags, counts, reasons exactly
             assert type(x) is type(y), f"{where}: {key}: {type(x)} vs {type(y)}"
             np.testing.assert_array_equal(x, y, err_msg=f"{where}: {key}")
         else:
@@ -73,7 +82,7 @@ def test_matches_dummy_vec_env_of_residual_wrappers(base: Any, max_episode_steps
     n = 3
     ours, dummy = _pair(n, 7, base, max_episode_steps, repeat, **kwargs)
     obs_a, obs_b = ours.reset(), dummy.reset()
-    np.testing.assert_array_equal(obs_a, obs_b)
+    _assert_same_observation(obs_a, obs_b, "reset")
     for i in range(n):
         _deviation(ours.reset_infos[i], dummy.reset_infos[i], f"reset {i}")
     rng = np.random.default_rng(0)
@@ -86,7 +95,7 @@ def test_matches_dummy_vec_env_of_residual_wrappers(base: Any, max_episode_steps
         obs_a, rew_a, done_a, infos_a = ours.step(actions)
         obs_b, rew_b, done_b, infos_b = dummy.step(actions)
         where = f"agent step {t}"
-        np.testing.assert_array_equal(obs_a, obs_b, err_msg=where)  # float32: exactly
+        _assert_same_observation(obs_a, obs_b, where)
         assert obs_a.dtype == obs_b.dtype and rew_a.dtype == rew_b.dtype and done_a.dtype == done_b.dtype
         np.testing.assert_array_max_ulp(rew_a, rew_b, maxulp=1)  # float32 of float64 sums equal to ~1e-12
         np.testing.assert_array_equal(done_a, done_b, err_msg=where)

@@ -140,6 +140,27 @@ def test_snapshot_contents_and_refusals() -> None:
         env.set_state({"plant": s.plant})
 
 
+def test_a_snapshot_continues_under_the_envs_current_reward_weights() -> None:
+    """The reward weights weigh the reward, not the dynamics: a snapshot restores onto the same env after its weights
+    were changed (or onto an env made with other weights) and the states continue bit for bit, the rewards weighed
+    by the weights in force."""
+    env = PumaImpedanceEnv(**NOISY)
+    env.reset(seed=1)
+    _run(env, _actions(50, (6,)))
+    s = env.get_state()
+    later = _actions(30, (6,), 2)
+    expected = _run(env, later)
+    env.reward_weights = {"voltage_rate": 2.0, "position": 50.0}
+    env.set_state(s)
+    got = _run(env, later)
+    for k, (x, y) in enumerate(zip(got, expected)):
+        np.testing.assert_array_equal(x[0], y[0], err_msg=f"step {k}")
+    assert all(x[1] != y[1] for x, y in zip(got, expected))  # the rewards follow the new weights
+    fresh = PumaImpedanceEnv(**NOISY, reward_weights={"voltage_rate": 2.0, "position": 50.0})
+    fresh.set_state(s)
+    _assert_same(_run(fresh, later), got)
+
+
 # --- vector env ------------------------------------------------------------------------------
 def _vec(**kw: Any) -> PumaImpedanceVectorEnv:
     return PumaImpedanceVectorEnv(3, max_episode_steps=250, **NOISY, **kw)
@@ -180,6 +201,59 @@ def test_one_sub_env_snapshot_moves_between_vector_and_single_envs() -> None:
     np.testing.assert_array_equal(venv.plant.state[:, 0], np.asarray(snapshot.plant).reshape(3, 6))
     with pytest.raises(ValueError, match="index"):
         venv.get_state(3)
+
+
+# --- the picture -------------------------------------------------------------------------------
+def _frames(env: Any, steps: int, shape: tuple[int, ...]) -> list[Any]:
+    """The frames of ``steps`` steps of constant 5 V, one render per step (as ``RecordVideo`` takes them)."""
+    out = []
+    for _ in range(steps):
+        env.step(np.full(shape, 5.0))
+        out.append(env.render())
+    return out
+
+
+def _assert_same_frames(a: list[Any], b: list[Any]) -> None:
+    """Equal frames, pixel for pixel (a vector env's frame is a tuple of its sub-envs')."""
+    assert len(a) == len(b)
+    for k, (x, y) in enumerate(zip(a, b)):
+        x, y = (x, y) if isinstance(x, tuple) else ((x,), (y,))
+        assert all(np.array_equal(u, v) for u, v in zip(x, y)), f"frame {k}"
+
+
+@pytest.mark.parametrize("route", ROUTES)
+def test_a_copy_or_a_restored_env_renders_the_frames_the_original_would(route: str) -> None:
+    """The trail and the drawing schedule (a drawing every 40 steps) travel with the snapshot: a copy taken between
+    two drawings returns the original's last frame until the next one, then draws the same trail."""
+    def make() -> Any:
+        return gym.make(ENV_ID, render_mode="rgb_array")
+
+    env = make()
+    env.reset(seed=0)
+    _frames(env, 90, (6,))  # drawings at steps 1, 41, 81: the next at 121
+    other = _copy(env, route, lambda: (e := make(), e.reset(seed=5))[0], pe.set_state, pe.get_state)
+    if route == "state_same":  # the original's frames were recorded before: run a twin for them
+        twin = make()
+        twin.reset(seed=0)
+        _frames(twin, 90, (6,))
+        expected = _frames(twin, 60, (6,))
+    else:
+        expected = _frames(env, 60, (6,))
+    _assert_same_frames(_frames(other, 60, (6,)), expected)
+
+
+def test_vector_sub_env_pictures_travel_with_their_snapshots() -> None:
+    venv = PumaImpedanceVectorEnv(2, render_mode="rgb_array")
+    venv.reset(seed=0)
+    _frames(venv, 90, (2, 6))
+    copied, whole, one = copy.deepcopy(venv), venv.get_state(), venv.get_state(1)
+    expected = _frames(venv, 60, (2, 6))
+    _assert_same_frames(_frames(copied, 60, (2, 6)), expected)
+    venv.set_state(whole)
+    _assert_same_frames(_frames(venv, 60, (2, 6)), expected)
+    venv.set_state(whole)
+    venv.set_state(one, 0)  # sub-env 0 continues as sub-env 1 did, its picture too
+    assert all(np.array_equal(f[0], e[1]) for f, e in zip(_frames(venv, 60, (2, 6)), expected))
 
 
 @pytest.mark.parametrize("mode", ["NextStep", "Disabled"])

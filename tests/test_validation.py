@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import warnings
-from dataclasses import fields
+from dataclasses import fields, replace
 from pathlib import Path
 
 import gymnasium as gym
@@ -15,6 +15,7 @@ from puma_impedance_env import (
     DomainRandomization,
     EnvConfig,
     MotorParameters,
+    PUMA560_LINKS,
     PumaImpedanceEnv,
     PumaImpedanceVectorEnv,
     RewardWeights,
@@ -163,6 +164,13 @@ def test_randomization_that_can_draw_a_plant_out_of_range_is_refused() -> None:
     _refused({"wall_position": 1.9, "randomization": {"wall_position": (-0.1, 0.2)}}, "randomization.wall_position")
     _refused({"motor": {"R": 500.0}, "randomization": {"resistance": (0.5, 3.0)}}, "randomization.resistance")
     EnvConfig.from_kwargs(wall_stiffness=1e5, randomization={"wall_stiffness": (0.0, 1000.0)})  # 1e8 at most: fine
+    # link masses and moments: the scaled link must stay within the link limits (1,000 kg, 1,000 kg m^2)
+    heavy = [replace(link, mass=500.0) for link in PUMA560_LINKS]
+    message = _refused({"links": heavy, "randomization": {"link_mass": (1.0, 10.0)}}, "randomization.link_mass")
+    assert "DHLink.mass" in message and "link 1" in message
+    wide = [replace(link, inertia=(0.0, 200.0, 0.0)) if i == 0 else link for i, link in enumerate(PUMA560_LINKS)]
+    assert "DHLink.inertia" in _refused({"links": wide, "randomization": {"link_mass": (0.5, 6.0)}}, "randomization.link_mass")
+    EnvConfig.from_kwargs(links=heavy, randomization={"link_mass": (0.5, 2.0)})  # 1,000 kg at most: fine
 
 
 def test_reward_weights_set_at_run_time_follow_the_same_rule() -> None:

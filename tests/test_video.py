@@ -67,7 +67,7 @@ def test_every_step_drawn_with_render_every_one():
     env.close()
 
 
-def test_set_state_and_copies_redraw_and_keep_render_every():
+def test_set_state_and_copies_keep_the_pictures_schedule_and_render_every():
     env = gym.make(ENV_ID, render_mode="rgb_array", render_every=50).unwrapped
     env.reset(seed=0)
     start = env.render()
@@ -76,12 +76,15 @@ def test_set_state_and_copies_redraw_and_keep_render_every():
     ten = env.get_state()
     env.reset(seed=0)
     assert np.array_equal(env.render(), start)
-    env.set_state(ten)  # 10 steps later, less than render_every: still a fresh drawing of the restored state
+    env.set_state(ten)  # 10 steps after the drawing at t = 0, less than render_every: the original's frame, that drawing
     restored = env.render()
-    assert restored is not start and not np.array_equal(restored, start)
+    assert np.array_equal(restored, start)
     for clone in (copy.deepcopy(env), pickle.loads(pickle.dumps(env))):
         assert clone.render_every == 50 and clone.metadata["render_fps"] == 1000
         assert np.array_equal(clone.render(), restored)
+    for _ in range(40):  # the next drawing is due 50 steps after the last one, as in the original
+        env.step(np.full(6, 30.0))
+    assert not np.array_equal(env.render(), start)
     env.close()
 
 
