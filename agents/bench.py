@@ -36,7 +36,14 @@ from typing import Any, Callable
 
 import numpy as np
 
-from controllers.experiments.options import check_writable_file, output_path, positive_float, positive_int, write_file
+from controllers.experiments.options import (
+    check_image_file,
+    check_writable_file,
+    output_path,
+    positive_float,
+    positive_int,
+    write_file,
+)
 from controllers.experiments.robustness import DEFAULT_CHUNK
 
 __all__ = ["add_parser", "run", "run_bench", "TARGETS"]
@@ -140,6 +147,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     check_writable_file(args.json, "--json", args.overwrite)
     check_writable_file(args.plot, "--plot", args.overwrite)
+    check_image_file(args.plot, "--plot")
     result = run_bench(
         num_envs=args.num_envs or (QUICK_NUM_ENVS if args.quick else DEFAULT_NUM_ENVS),
         repeats=args.repeats or (QUICK_REPEATS if args.quick else DEFAULT_REPEATS),

@@ -604,6 +604,11 @@ def train(config: TrainConfig) -> TrainResult:
                 info.status = "interrupted"
                 info.save(out / "run.json")
             raise
+        if interrupt.requested and previous is not None:  # Ctrl-C before training started: the previous run stays
+            for closable in (env, eval_env):
+                closable.close()
+            _discard(out, created, previous)
+            raise KeyboardInterrupt
         _settle(previous)
         start = time.perf_counter()
         try:
@@ -642,13 +647,19 @@ def train(config: TrainConfig) -> TrainResult:
 
 def _check_model_file(path: Path) -> None:
     """Refuse a file that is not a Stable-Baselines3 model archive, with its own message."""
+    if path.is_dir():
+        raise ValueError(f"{path} is a folder, not a model file (give the .zip inside, e.g. {path / 'model.zip'})")
     if not path.is_file():
         raise ValueError(f"model file not found: {path}")
     try:
         with zipfile.ZipFile(path) as archive:
             names = set(archive.namelist())
-    except (zipfile.BadZipFile, OSError) as exc:
-        raise ValueError(f"{path} is not a Stable-Baselines3 model: not a readable zip archive ({exc})") from None
+            damaged = archive.testzip()
+    except (zipfile.BadZipFile, OSError, EOFError) as exc:
+        raise ValueError(f"{path} is not a Stable-Baselines3 model: not a readable zip archive ({exc}); truncated or "
+                         "corrupt?") from None  # fmt: skip
+    if damaged is not None:
+        raise ValueError(f"{path} is a damaged zip archive ({damaged} fails its check): truncated or corrupt")
     if "data" not in names or "policy.pth" not in names:
         raise ValueError(
             f"{path} is not a Stable-Baselines3 model: the archive has no 'data' and 'policy.pth' "
@@ -687,4 +698,11 @@ def load_run(model_path: str | Path, algo: str | None = None) -> tuple[Any, RunI
         model = algorithm_class(info.algo).load(str(path), device="cpu")
     except Exception as exc:  # a corrupt archive, or one of another algorithm
         raise ValueError(f"{path} could not be loaded as a {info.algo.upper()} model: {type(exc).__name__}: {exc}") from None
+    from .observation import AGENT_OBSERVATION_LAYOUT
+
+    expected = ((sum(size for _, size in AGENT_OBSERVATION_LAYOUT),), (6,))
+    got = (getattr(model.observation_space, "shape", None), getattr(model.action_space, "shape", None))
+    if got != expected:
+        raise ValueError(f"{path} is a model of another env: it takes observations {got[0]} and gives actions {got[1]}, "
+                         f"the residual interface's are {expected[0]} and {expected[1]}")  # fmt: skip
     return model, info

@@ -78,6 +78,12 @@ def _error_line(capsys, argv: list[str], command: str) -> str:
         (["evaluate", "--policy", "fs", "--out", ""], "evaluate", "--out"),
         (["demo", "--out", ""], "demo", "--out"),
         (["bench", "--quick", "--json", ""], "bench", "--json"),
+        (["train", "--action-repeat", "21"], "train", "[1, 20]"),
+        (["compare", "--seeds", "a", "--quick"], "compare", "comma-separated integers"),
+        (["compare", "--seeds", "1,1", "--quick"], "compare", "distinct"),
+        (["compare", "--quick", "--algos", "sac", "--set", "ppo:n_steps=100"], "compare", "--algos"),
+        (["compare", "--quick", "--executor", "serial", "--num-cpus", "2"], "compare", "--num-cpus"),
+        (["bench", "--quick", "--plot", "bench.txt"], "bench", "--plot"),
     ],
 )
 def test_user_errors_are_one_line_with_status_2_and_write_nothing(tmp_path, capsys, argv, command, named) -> None:
@@ -121,6 +127,27 @@ def test_train_overwrite_keeps_the_previous_run_when_the_new_one_is_refused(tmp_
     assert "SAC" in err
     assert {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
     assert sorted(p.name for p in out.iterdir()) == ["eval", "model.zip", "run.json"]  # (no set-aside folder left)
+
+
+def test_train_overwrite_interrupted_before_training_keeps_the_previous_run(tmp_path, monkeypatch, capsys) -> None:
+    """One Ctrl-C while the new run is being set up (before its first step): the previous run is put back as it was,
+    and the command exits 130 (a Ctrl-C after training started saves the new run instead)."""
+    import agents.training
+
+    out = tmp_path / "run"
+    assert main(["train", "--out", str(out), "--timesteps", "20", *SAC_FAST]) == 0
+    before = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    enter = agents.training._Interrupt.__enter__
+
+    def interrupted_at_once(self):  # (the first Ctrl-C arrives while the run is set up)
+        interrupt = enter(self)
+        os.kill(os.getpid(), signal.SIGINT)
+        return interrupt
+
+    monkeypatch.setattr(agents.training._Interrupt, "__enter__", interrupted_at_once)
+    assert main(["train", "--out", str(out), "--overwrite", "--timesteps", "20", *SAC_FAST]) == 130
+    assert "interrupted" in capsys.readouterr().err
+    assert {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
 
 
 def test_an_interrupted_training_job_of_a_serial_study_is_not_a_finished_job(monkeypatch) -> None:
@@ -176,6 +203,21 @@ def test_missing_corrupt_and_foreign_model_files_have_their_own_messages(tmp_pat
         archive.writestr("readme.txt", "hello")
     err = _error_line(capsys, ["evaluate", "--policy", str(foreign)], "evaluate")
     assert "not a Stable-Baselines3 model" in err and "readme.txt" in err
+    folder = tmp_path / "dir.zip"
+    folder.mkdir()
+    assert "is a folder" in _error_line(capsys, ["evaluate", "--policy", str(folder)], "evaluate")
+    # a model of another env (SB3's own, on Pendulum-v1), whole and cut in half
+    from stable_baselines3 import SAC
+
+    pendulum = tmp_path / "models" / "elsewhere" / "pendulum.zip"  # (no run.json beside it or in its parent)
+    SAC("MlpPolicy", "Pendulum-v1", device="cpu", learning_starts=0).save(pendulum)
+    err = _error_line(capsys, ["evaluate", "--policy", str(pendulum), "--algo", "sac"], "evaluate")
+    assert "another env" in err and "(3,)" in err and "(42,)" in err
+    data = pendulum.read_bytes()
+    cut = pendulum.parent / "cut.zip"
+    cut.write_bytes(data[: len(data) // 2])
+    err = _error_line(capsys, ["evaluate", "--policy", str(cut), "--algo", "sac"], "evaluate")
+    assert "truncated or corrupt" in err
 
 
 def test_debug_shows_the_traceback(tmp_path) -> None:
@@ -260,6 +302,29 @@ def test_ctrl_c_saves_a_consistent_model_and_run_json_and_exits_130(tmp_path) ->
     assert main(["evaluate", "--policy", "fs", "--episodes", "1", "--out", str(label_out), "--overwrite"]) == 0
 
 
+def test_sigterm_stops_a_command_as_ctrl_c_does_and_leaves_no_staging_folder(tmp_path) -> None:
+    """``kill``/``timeout`` (SIGTERM) during a robustness run: the staging folder beside --out is removed, nothing is
+    written, one line on stderr, exit status 143."""
+    out = tmp_path / "study"
+    argv = [sys.executable, "-m", "agents.cli", "robustness", "--episodes", "400", "--executor", "serial",
+            "--out", str(out)]  # fmt: skip
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not any(p.name.startswith(".study-") for p in tmp_path.iterdir()) and proc.poll() is None:
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+        assert proc.poll() is None, proc.communicate()
+        proc.send_signal(signal.SIGTERM)
+        _, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 143, stderr
+    assert stderr.strip() == "puma-impedance robustness: terminated", stderr
+    assert sorted(tmp_path.iterdir()) == []
+
+
 def test_train_before_anything_is_trained_still_records_the_run(tmp_path, monkeypatch) -> None:
     """A Ctrl-C during the setup (before learning starts) stops the run at 0 steps: model and record saved."""
     import agents.training as training
@@ -306,6 +371,9 @@ def test_write_file_keeps_a_different_file_unless_asked(tmp_path) -> None:
 
     path = tmp_path / "out.json"
     write_file(path, "one\n", "--json")
+    (tmp_path / "plain.json").write_text("one\n")
+    assert path.stat().st_mode & 0o777 == (tmp_path / "plain.json").stat().st_mode & 0o777  # (not a private temp file's)
+    (tmp_path / "plain.json").unlink()
     write_file(path, "one\n", "--json")  # (the same content is regenerated freely)
     with pytest.raises(CommandError, match="--json.*different content"):
         write_file(path, "two\n", "--json")
@@ -341,6 +409,19 @@ def test_run_jobs_reports_each_result_as_it_arrives_and_keeps_the_jobs_order() -
     assert out == [3, 1, 2] and seen == [(0, 3), (1, 1), (2, 2)]
     assert lines == ["[1/3] -3 done", "[2/3] 1 done", "[3/3] -2 done"]
     assert run_jobs(abs, [], executor="ray") == []  # (nothing to run: no cluster is started)
+
+
+def test_a_ray_jobs_error_reaches_the_caller_as_the_jobs_own_exception() -> None:
+    """Through Ray a job's ValueError comes back as that ValueError (its one-line message), not as Ray's report of
+    it (the remote traceback with process ids and colour codes), so the command prints one line."""
+    pytest.importorskip("ray")
+    from controllers.experiments.jobs import run_jobs
+
+    from ipaddress import ip_address
+
+    with pytest.raises(ValueError) as info:
+        run_jobs(ip_address, ["127.0.0.1", "abc"], executor="ray", num_cpus=1)
+    assert type(info.value) is ValueError and str(info.value) == "'abc' does not appear to be an IPv4 or IPv6 address"
 
 
 def test_compare_algo_budgets_merge_into_the_preset(monkeypatch, tmp_path) -> None:

@@ -10,15 +10,19 @@ the parser is built and keep their heavy imports (torch, Ray) inside ``func``.
 User errors -- a bad option (refused while parsing), a :class:`CommandError` or
 ``ValueError`` raised by a command, a missing or unreadable file -- are printed as one
 line, ``puma-impedance <command>: error: <what>``, on stderr, with exit status 2; ``--debug``
-shows the traceback instead.  An interrupted command (Ctrl-C) exits with status 130
-(``train`` first saves its model and ``run.json``).
+shows the traceback instead.  An interrupted command (Ctrl-C) exits with status 130, a
+terminated one (SIGTERM) with 143, each after cleaning up (``train`` first saves its model and
+``run.json``).
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
+import threading
+from typing import Any
 
 from controllers.experiments.options import CommandError, OneLineParser
 
@@ -64,22 +68,37 @@ def _one_line(exc: BaseException) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run one command; returns its exit status (0, 2 for a user error, 130 when interrupted)."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    name = f"{parser.prog} {args.command}"
+    """Run one command; returns its exit status (0, 2 for a user error, 130 when interrupted, 143 when terminated).
+
+    SIGTERM (``kill``, ``timeout``) stops a command as Ctrl-C does, so that it cleans up and ``train`` saves its run.
+    """
+    terminated = []
+
+    def on_sigterm(signum: int, frame: Any) -> None:
+        terminated.append(signum)
+        raise KeyboardInterrupt
+
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, on_sigterm) if main_thread else None
+    name, debug = "puma-impedance", False
     try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        name, debug = f"{parser.prog} {args.command}", args.debug
         result = args.func(args)
     except KeyboardInterrupt:
-        if args.debug:
+        if debug:
             raise
-        print(f"{name}: interrupted", file=sys.stderr)
-        return 130
+        print(f"{name}: {'terminated' if terminated else 'interrupted'}", file=sys.stderr)
+        return 128 + signal.SIGTERM if terminated else 130
     except USER_ERRORS as exc:
-        if args.debug:
+        if debug:
             raise
         print(f"{name}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
     return int(result or 0)
 
 

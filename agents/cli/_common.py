@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 from typing import Any
 
 import yaml
@@ -22,15 +23,18 @@ def parse_overrides(items: list[str]) -> dict[str, Any]:
 
 
 def parse_seeds(text: str) -> tuple[int, ...]:
-    """``"0,1,2"`` -> ``(0, 1, 2)``."""
+    """``"0,1,2"`` -> ``(0, 1, 2)``: distinct training seeds (argparse type)."""
+    from agents.envs import MAX_TRAINING_SEED
+
     try:
         seeds = tuple(int(s) for s in text.split(",") if s.strip())
     except ValueError:
-        raise ValueError(f"seeds must be comma-separated integers, got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"must be comma-separated integers, got {text!r}") from None
     if not seeds:
-        raise ValueError("give at least one seed")
-    from controllers.experiments.options import MAX_SEED
-
-    if any(not 0 <= s <= MAX_SEED for s in seeds):
-        raise ValueError(f"seeds must be integers in [0, {MAX_SEED}], got {text!r}")
+        raise argparse.ArgumentTypeError("give at least one seed")
+    if any(not 0 <= s <= MAX_TRAINING_SEED for s in seeds):
+        raise argparse.ArgumentTypeError(f"seeds must be integers in [0, {MAX_TRAINING_SEED:,}] (larger seeds are the "
+                                         f"evaluations'), got {text!r}")  # fmt: skip
+    if len(set(seeds)) != len(seeds):
+        raise argparse.ArgumentTypeError(f"seeds must be distinct, got {text!r}")
     return seeds

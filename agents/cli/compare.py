@@ -132,8 +132,13 @@ def run(args: argparse.Namespace) -> int:
         one = bool(sep) and "=" not in head
         if one and head not in GRID_ALGOS:
             raise ValueError(f"--set {item}: {head!r} is not an algorithm ({', '.join(GRID_ALGOS)})")
+        if one and head not in preset["algos"]:
+            raise CommandError(f"--set {item}: {head} is not among the study's algorithms ({', '.join(preset['algos'])}); "
+                               "add it with --algos")  # fmt: skip
         for algo in [head] if one else list(preset["algos"]):
             overrides.setdefault(algo, {}).update(parse_overrides([rest if one else item]))
+    if args.executor == "serial" and args.num_cpus is not None:
+        raise CommandError("--num-cpus sizes a local Ray cluster: not with --executor serial (which runs in process)")
     config = CompareConfig(
         out=args.out, overrides=overrides, executor=args.executor, address=args.address, num_cpus=args.num_cpus, **preset
     )

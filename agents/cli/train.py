@@ -8,13 +8,14 @@ from pathlib import Path
 from agents.hyperparams import ALGORITHMS, HYPERPARAMS_DIR
 from agents.residual import BASE_NAMES
 from agents.training import MAX_ACTION_REPEAT, VEC_ENVS, TrainConfig
+from agents.envs import MAX_TRAINING_SEED
 from controllers.experiments.options import (
+    integer_in,
     nonnegative_float,
     nonnegative_int,
     output_path,
     positive_float,
     positive_int,
-    seed_int,
 )
 
 from ._common import parse_overrides
@@ -38,8 +39,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--base", choices=BASE_NAMES, default=TrainConfig.base,
                    help="base controller, none: pure RL (default: %(default)s)")
     p.add_argument("--timesteps", type=positive_int, default=None, help="agent steps (default: the file's n_timesteps)")
-    p.add_argument("--seed", type=seed_int, default=TrainConfig.seed,
-                   help="seed of the model and envs (default: %(default)s)")
+    p.add_argument("--seed", type=integer_in(0, MAX_TRAINING_SEED), default=TrainConfig.seed,
+                   help=f"seed of the model and envs, 0 to {MAX_TRAINING_SEED:,} (larger seeds are the evaluations'; "
+                   "default: %(default)s)")
     p.add_argument("--out", type=output_path, required=True, help="run directory (refused if not empty, unless --overwrite)")
     p.add_argument("--overwrite", action="store_true",
                    help="train into the folder of a previous run (one with run.json), replacing its outputs (model, "
@@ -53,7 +55,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--randomize", action="store_true", help="train under domain randomization and sensor noise")
     p.add_argument("--scale", type=positive_float, default=None,
                    help="residual authority in volts (default: the file's scale with a base, v_max with --base none)")
-    p.add_argument("--action-repeat", type=positive_int, default=None,
+    p.add_argument("--action-repeat", type=integer_in(1, MAX_ACTION_REPEAT), default=None,
                    help=f"env steps per agent step, 1 (agent at 1 kHz) to {MAX_ACTION_REPEAT} "
                    "(default: the file's action_repeat)")
     p.add_argument("--voltage-rate", type=nonnegative_float, default=TrainConfig.voltage_rate, metavar="W",

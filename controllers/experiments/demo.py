@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from .options import CommandError, check_writable_folder, output_path, seed_int
+from .options import check_writable_folder, output_path, seed_int, write_outputs
 
 
 #: the controller of the demo episode (a name of :data:`controllers.CONTROLLERS`)
@@ -66,8 +66,6 @@ def run(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     check_writable_folder(out)
-    if (out / PLOT_NAME).exists() and not args.overwrite:
-        raise CommandError(f"--out {out} already holds {PLOT_NAME}: choose another folder, or --overwrite")
     env = gym.make("PumaImpedance-v0")
     controller = make_controller(CONTROLLER, env)
     obs, info = env.reset(seed=args.seed)
@@ -80,9 +78,10 @@ def run(args: argparse.Namespace) -> int:
         for k in log:
             log[k].append(info[k])
     data = {k: np.array(v) for k, v in log.items()}
+    figure = episode_figure(data, env.unwrapped.wall.position)
+    write_outputs(out, lambda folder: figure.savefig(folder / PLOT_NAME, dpi=110, metadata={"Software": None}),
+                  overwrite=args.overwrite)  # (the same picture again is rewritten; a different one only with --overwrite)
     path = out / PLOT_NAME
-    out.mkdir(parents=True, exist_ok=True)
-    episode_figure(data, env.unwrapped.wall.position).savefig(path, dpi=110, metadata={"Software": None})
     err = np.linalg.norm(data["x"][:, :3] - data["x_t"][:, :3], axis=1)
     print(f"episode of {len(data['time'])} steps; peak force {data['f_ext'][:, 0].max():.1f} N; "
           f"RMS |x - x_t| over t > 1 s: {1e3 * np.sqrt(np.mean(err[data['time'] > 1] ** 2)):.2f} mm")

@@ -117,7 +117,14 @@ def run_jobs(
             while pending:
                 ready, _ = ray.wait(list(pending), num_returns=1)
                 i = pending.pop(ready[0])
-                finished(i, ray.get(ready[0]))
+                try:
+                    result = ray.get(ready[0])
+                except ray.exceptions.RayTaskError as exc:  # the job's own error, not Ray's report of it
+                    cause = getattr(exc, "cause", None)
+                    if isinstance(cause, BaseException):
+                        raise cause from exc
+                    raise
+                finished(i, result)
             return out
         finally:
             if started_here:

@@ -24,6 +24,7 @@ __all__ = [
     "OneLineParser",
     "positive_int",
     "seed_int",
+    "integer_in",
     "output_path",
     "MAX_COUNT",
     "MAX_SEED",
@@ -33,6 +34,7 @@ __all__ = [
     "positive_float",
     "nonnegative_float",
     "check_writable_file",
+    "check_image_file",
     "check_writable_folder",
     "write_outputs",
     "write_file",
@@ -83,6 +85,16 @@ def nonnegative_int(text: str) -> int:
 def seed_int(text: str) -> int:
     """A seed: an integer in [0, :data:`MAX_SEED`] (argparse type)."""
     return _integer(text, 0, MAX_SEED)
+
+
+def integer_in(low: int, high: int) -> Callable[[str], int]:
+    """The argparse type of an integer in ``[low, high]`` (an option whose range is its own)."""
+
+    def parse(text: str) -> int:
+        return _integer(text, low, high)
+
+    parse.__name__ = f"integer in [{low:,}, {high:,}]"
+    return parse
 
 
 def episode_count(text: str) -> int:
@@ -140,6 +152,21 @@ def check_writable_file(path: str | Path | None, option: str, overwrite: bool = 
     if Path(path).exists() and not overwrite:
         raise CommandError(f"{option}: {path} exists: choose another path, or --overwrite")
     _probe(folder, option)
+
+
+def check_image_file(path: str | Path | None, option: str) -> None:
+    """Refuse an image file name whose extension Matplotlib cannot write (or that has none: Matplotlib would add
+    ``.png`` to it), before the computation that draws it."""
+    if path is None:
+        return
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    formats = sorted(FigureCanvasAgg(Figure()).get_supported_filetypes())
+    suffix = Path(path).suffix.lower().lstrip(".")
+    if suffix not in formats:
+        raise CommandError(f"{option} {path}: the file name must end in an image format's extension "
+                           f"({', '.join('.' + f for f in formats)})")  # fmt: skip
 
 
 def check_writable_folder(path: str | Path, option: str = "--out") -> None:
@@ -206,6 +233,9 @@ def write_file(path: str | Path, text: str, option: str, overwrite: bool = False
         raise CommandError(f"{option}: {path} exists with different content: nothing written; choose another path, or --overwrite")
     with tempfile.NamedTemporaryFile("w", dir=path.resolve().parent, prefix=f".{path.name}-", delete=False) as fh:
         fh.write(text)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(fh.name, 0o666 & ~umask)  # (a temporary file is private: the output gets the mode of any new file)
     os.replace(fh.name, path)
 
 
