@@ -110,8 +110,10 @@ def evaluate_episodes(
     :param condition: one of :data:`~agents.envs.CONDITIONS`.
     :param batched: run every episode at once on the batched env
         (:func:`~puma_impedance_env.evaluation.run_batched_episodes`: the same episodes as one
-        by one, to the batched kernel's rounding, about 1e-12, for a policy that answers a batch
-        row by row as it answers one observation); ``False``: one single env, episode after episode.
+        by one, but not bit for bit: the batched kernel's states agree to about 1e-12 at first, a
+        closed loop can amplify a float32 voltage that rounds the other way (about 1e-3 V late in an
+        FS episode), and a torch agent answers a batch with its own rounding; the metrics agree to
+        about 1e-5 relative); ``False``: one single env, episode after episode.
     """
     if isinstance(episodes, bool) or int(episodes) != episodes or episodes < 1:
         raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")

@@ -49,8 +49,8 @@ def zero_last_linear(module: nn.Module, bias: float = 0.0) -> nn.Linear:
 class ResidualSACPolicy(SACPolicy):
     """SAC policy with a zero mean layer (deterministic action 0) and a constant initial log-std.
 
-    :param log_std_init: initial log standard deviation of the (pre-tanh) Gaussian; ignored with gSDE
-        (then SB3's own ``log_std_init`` applies).
+    :param log_std_init: initial log standard deviation of the (pre-tanh) Gaussian; with gSDE
+        (``use_sde``) it is passed on as SB3's own ``log_std_init`` (the exploration matrix's).
     :param args: :class:`stable_baselines3.sac.policies.SACPolicy` arguments.
     :param kwargs: :class:`stable_baselines3.sac.policies.SACPolicy` arguments.
     """

@@ -37,7 +37,7 @@ from puma_impedance_env import EnvConfig, config_of
 from puma_impedance_env.core import REWARD_TERMS
 from puma_impedance_env.evaluation import Policy
 from puma_impedance_env.rendering import render_fps_of
-from puma_impedance_env.validation import real_array
+from puma_impedance_env.validation import integer, real_array
 
 from .observation import AgentObservation
 
@@ -102,7 +102,7 @@ class ResidualAction:
     def check(action: Any, num_envs: int | None = None) -> np.ndarray:
         """The agent's action as float64 (6,) clipped to ``[-1, 1]``; ``ValueError`` if malformed.
 
-        :param action: one action (6 entries), or with ``num_envs`` one per env.
+        :param action: one action (6,), or with ``num_envs`` one per env (num_envs, 6); for one env (6,) too.
         :param num_envs: check a batch of actions, returned as (num_envs, 6).
         """
         shape = (6,) if num_envs is None else (int(num_envs), 6)
@@ -110,7 +110,7 @@ class ResidualAction:
         if a.dtype.kind not in "biuf":
             raise ValueError(f"residual action must be real numbers, got {action!r} (dtype {a.dtype})")
         a = a.astype(np.float64, copy=False)
-        if a.shape != shape and a.size == 6 * (num_envs or 1):
+        if num_envs == 1 and a.shape == (6,):  # (one env's action, as a DummyVecEnv of one would take it)
             a = a.reshape(shape)
         if a.shape != shape:
             per = "" if num_envs is None else f" for each of {num_envs} envs"
@@ -220,10 +220,7 @@ class ResidualRule:
 
         Starts an agent step: the step sums restart.  :returns: the checked action (N, 6).
         """
-        if self.num_envs == 1:
-            a = self.mapping.check(action)[None]
-        else:
-            a = self.mapping.check(action, self.num_envs)
+        a = self.mapping.check(action, self.num_envs)  # (one env: (6,) or (1, 6))
         if rows is None:
             self.action[:] = a
         else:
@@ -415,6 +412,16 @@ class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     action_repeat = property(lambda self: self.rule.action_repeat)
     observer = property(lambda self: self.rule.observer)
 
+    @property
+    def reward_weights(self) -> Any:
+        """The env's reward weights; setting them sets the env's (as ``set_attr("reward_weights", ...)`` does on a
+        ``ResidualVecEnv``), so a ``DummyVecEnv`` of wrappers and the batched face answer alike."""
+        return self.env.unwrapped.reward_weights
+
+    @reward_weights.setter
+    def reward_weights(self, value: Any) -> None:
+        self.env.unwrapped.reward_weights = value
+
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         obs, info = self.env.reset(seed=seed, options=options)
         rule = self.rule
@@ -510,9 +517,7 @@ class ResidualPolicy:
         num_envs: int | None = None,
     ) -> None:
         self.agent = agent
-        n = int(getattr(env, "num_envs", 1) if num_envs is None else num_envs)
-        if n < 1:
-            raise ValueError(f"num_envs must be >= 1, got {num_envs!r}")
+        n = integer(getattr(env, "num_envs", 1) if num_envs is None else num_envs, "num_envs", minimum=1)
         self.num_envs = n
         self.rule = ResidualRule(env, base, scale, action_repeat, n, base_kwargs)
         self.deterministic = bool(deterministic)
@@ -531,8 +536,11 @@ class ResidualPolicy:
         self._count[:] = 0
 
     def predict(
-        self, observation: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = True
+        self, observation: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool | None = None
     ) -> tuple[np.ndarray, Any]:
+        """The 1 kHz voltages for ``observation``; ``deterministic`` (``None``: the constructor's) asks the agent for
+        its deterministic action."""
+        deterministic = self.deterministic if deterministic is None else bool(deterministic)
         obs = np.asarray(observation)
         n = self.num_envs
         single = obs.shape == (67,)
@@ -561,7 +569,7 @@ class ResidualPolicy:
                 raw = np.zeros((n, 6))
             else:
                 seen = rule.observation(batch)
-                raw, _ = self.agent.predict(seen[0] if n == 1 else seen, deterministic=self.deterministic)
+                raw, _ = self.agent.predict(seen[0] if n == 1 else seen, deterministic=deterministic)
             rule.decide(np.asarray(raw).reshape(n, 6), None if deciding.all() else deciding)
         self._count += 1
         command = rule.command(batch, clip=False)

@@ -230,10 +230,23 @@ class ResidualVecEnv(BatchedVecEnvBase):
         self._needs_reset = False
 
     def get_attr(self, attr_name: str, indices: int | Iterable[int] | None = None) -> list[Any]:
-        """The wrapper's attributes (shared), else the env's (see :class:`ResidualVecEnv`)."""
-        if attr_name in self._WRAPPER_ATTRS:
+        """The wrapper's attributes (shared; ``metadata`` too, whose ``render_fps`` is the agent's), else the env's
+        (see :class:`ResidualVecEnv`)."""
+        if attr_name in self._WRAPPER_ATTRS or attr_name == "metadata":
             return [getattr(self, attr_name) for _ in self._get_indices(indices)]
         return super().get_attr(attr_name, indices)
+
+    def env_method(
+        self, method_name: str, *method_args: Any, indices: int | Iterable[int] | None = None, **method_kwargs: Any
+    ) -> list[Any]:
+        """As the env's (:meth:`PumaSB3VecEnv.env_method`), but ``get_state``/``set_state`` per env are refused: an
+        env's snapshot here must hold the residual rule's and the base's state of its row, which the batch keeps
+        together; use :meth:`get_state`/:meth:`set_state` (all envs at once)."""
+        if method_name in ("get_state", "set_state"):
+            raise ValueError(f"ResidualVecEnv.env_method({method_name!r}) is not supported per env (it would miss the "
+                             f"residual rule's and the base's state): use ResidualVecEnv.{method_name}() for all envs "
+                             "at once")  # fmt: skip
+        return super().env_method(method_name, *method_args, indices=indices, **method_kwargs)
 
     def env_is_wrapped(
         self, wrapper_class: type[gym.Wrapper], indices: int | Iterable[int] | None = None

@@ -252,6 +252,26 @@ def test_residual_policy_replays_the_wrapped_rollout() -> None:
     np.testing.assert_array_equal(np.array(rec.actions, dtype=np.float64), replay.action)
 
 
+def test_residual_policy_takes_deterministic_per_call_and_checks_num_envs() -> None:
+    class Recorder(ScriptedAgent):
+        def predict(self, observation, state=None, episode_start=None, deterministic=True):  # noqa: ANN001, ANN201
+            self.asked = deterministic
+            return super().predict(observation, state, episode_start, deterministic)
+
+    env = gym.make(ENV_ID)
+    agent = Recorder(42)
+    policy = ResidualPolicy(env, agent, "fs")
+    obs, _ = env.reset(seed=0)
+    policy.predict(obs)
+    assert agent.asked is True  # (the constructor's default)
+    policy.reset()
+    policy.predict(obs, deterministic=False)  # (evaluate_policy(..., deterministic=False) asks this way)
+    assert agent.asked is False
+    for bad in (2.5, True, 0):
+        with pytest.raises(ValueError, match="num_envs"):
+            ResidualPolicy(env, agent, "fs", num_envs=bad)
+
+
 def test_seeding_and_determinism_under_randomization() -> None:
     def rollout(seed: int) -> np.ndarray:
         env, _ = _wrapped("fs", max_episode_steps=200, env_kwargs=condition_kwargs("randomized"))

@@ -153,6 +153,28 @@ def test_interface_and_errors() -> None:
         ResidualVecEnv(2, base="pid")
 
 
+def test_it_answers_as_a_dummy_vec_env_of_wrappers_or_refuses() -> None:
+    """Shapes, metadata, reward weights and per-env snapshots: the same answers as a DummyVecEnv of ResidualWrappers,
+    or a clear refusal where the batch cannot give one (never a silently different result)."""
+    ours, dummy = _pair(2, 0, "fs", 300, 10)
+    ours.reset(), dummy.reset()
+    a = np.full((2, 6), 0.5, np.float32)
+    for bad in (a.T, a.reshape(12), a.reshape(3, 4), a[..., None]):  # (a transposed batch would mix the envs' actions)
+        for env in (ours, dummy):
+            with pytest.raises(ValueError):
+                env.step(bad)
+    assert ours.get_attr("metadata")[0]["render_fps"] == dummy.get_attr("metadata")[0]["render_fps"] == 100
+    for env in (ours, dummy):  # the smoothness term, switched on at run time, weighs the next step's reward alike
+        env.set_attr("reward_weights", {"voltage_rate": 4.0})
+    got = [env.step(a)[3][0]["reward_voltage_rate"] for env in (ours, dummy)]
+    assert got[0] < 0 and got[0] == pytest.approx(got[1], rel=1e-9)
+    with pytest.raises(ValueError, match="get_state"):
+        ours.env_method("get_state")
+    with pytest.raises(ValueError, match="set_state"):
+        ours.env_method("set_state", None, indices=0)
+    ours.close(), dummy.close()
+
+
 def test_short_ppo_and_sac_runs() -> None:
     import torch
     from stable_baselines3 import PPO, SAC
