@@ -216,7 +216,7 @@ class FourierSeriesImpedanceController(ImpedancePolicy):
     joint quantities are dual (forces); the control law (20) is a position/velocity
     loop whose task-space output must be mapped like a velocity, i.e. through
     ``J^-1``.  On this arm ``J^T`` gives errors of several centimetres where the circle
-    approaches the shoulder singularity (the README quantifies it).
+    approaches the shoulder singularity (docs/physics.md quantifies it: up to 4.9 cm).
 
     **How a period is computed.**  Everything in a period but the kinematics, the angle
     wrap, the FS product ``W^T Z`` and the joint map is linear: the impedance step (17),
