@@ -91,6 +91,27 @@ def test_motor_reflected_inertia_matches_toolbox(states):
         np.testing.assert_allclose(M, robot.inertia(q), atol=TOL)
 
 
+def test_plant_accelerations_match_the_toolbox_with_its_motors(states):
+    """The plant's joint accelerations (``derivative``: links, the rotors' reflected inertia ``Jm / r^2`` and viscous
+    friction ``Bm / r^2``, the motor torque ``Km / r Ia``) equal the toolbox's ``accel`` of its Puma560 with motors
+    (``G^2 Jm``, ``G^2 B``; Coulomb friction dropped, which the plant does not model) for that joint torque, with
+    the wall out of play."""
+    from puma_impedance_env.contact import WallParameters
+    from puma_impedance_env.plant import ElectromechanicalPlant, PlantParameters
+
+    robot = _puma560(rigid=False)
+    for link in robot.links:
+        link.Tc = np.zeros(2)
+    motor = MotorParameters()
+    plant = ElectromechanicalPlant(PumaArm(), PlantParameters(wall=WallParameters(stiffness=0.0)), 1e-3)
+    rng = np.random.default_rng(5)
+    for q, dq in states[:4]:
+        current, u = rng.uniform(-5.0, 5.0, 6), rng.uniform(-40.0, 40.0, 6)
+        rate = plant.derivative(np.concatenate([q, dq, current]), u)
+        torque = motor.Km * np.abs([link.G for link in robot.links]) * current  # (Km G Ia, G = 1 / r)
+        np.testing.assert_allclose(rate[6:12], robot.accel(q, dq, torque), rtol=1e-9, atol=1e-9)
+
+
 def test_paper_initial_pose(arm):
     """q(0) of the paper's section 4 puts the end effector at (0.4, -0.2, 0.4, pi/2, pi/4, 0)."""
     pose = arm.pose(np.array(PAPER_INITIAL_JOINT_POSITIONS))

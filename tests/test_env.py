@@ -366,6 +366,32 @@ def test_sensor_noise_only_on_measurements():
     assert 0.4 < np.std(diffs) < 0.6
 
 
+@pytest.mark.parametrize("vector", [False, True])
+def test_sensor_noise_leaves_the_physics_the_target_impedance_and_the_reward_alone(vector, recorded_voltages):
+    """Noise is on the measurements only: under the same voltages (the recorded FS run's, open loop, through the
+    touch-down), the plant, the env's target impedance x_t (integrated from the true contact force), x_d and the
+    reward are bit for bit those without noise, while the observed force and currents differ."""
+    from puma_impedance_env import PumaImpedanceVectorEnv
+
+    def run(noise):
+        kwargs = dict(sensor_noise={"current_std": 0.5, "force_std": 20.0} if noise else None)
+        env = PumaImpedanceVectorEnv(2, **kwargs) if vector else gym.make("PumaImpedance-v0", **kwargs)
+        env.reset(seed=0)
+        out = []
+        for u in recorded_voltages[:600]:
+            _, reward, _, _, info = env.step(np.stack([u, u]) if vector else u)
+            out.append((np.copy(info["x_t"]), np.copy(info["dx_t"]), np.copy(info["x_d"]), np.copy(info["q"]),
+                        np.copy(reward), np.copy(info["f_ext"]), np.copy(info["current"])))  # fmt: skip
+        return out
+
+    clean, noisy = run(False), run(True)
+    assert np.all(clean[-1][5][..., 0] > 10.0)  # (the arm is at the wall: x_t feels the force)
+    for k, (c, n) in enumerate(zip(clean, noisy)):
+        for a, b in zip(c[:5], n[:5]):
+            np.testing.assert_array_equal(a, b, err_msg=f"step {k}")
+    assert not np.array_equal(clean[-1][5], noisy[-1][5]) and not np.array_equal(clean[-1][6], noisy[-1][6])
+
+
 def test_rgb_array_rendering():
     env = gym.make("PumaImpedance-v0", render_mode="rgb_array")
     env.reset(seed=0)
