@@ -325,8 +325,11 @@ def test_agent_observation_blocks_from_a_hand_made_observation() -> None:
     """Every block of the agent observation from an env observation with distinct values in every field, against
     the module docstring's definitions written out by hand (errors to x_t with the angles wrapped, their rates
     x_t' - x', the tip's linear velocity, q', the normal force, the currents, sin/cos of the task phase)."""
-    from agents.observation import AGENT_OBSERVATION_SCALES
     from puma_impedance_env import OBS_INDEX
+
+    # the scales of the module docstring's table, written out (not read from the code)
+    scales = {"position_error": 0.01, "orientation_error": 0.01, "position_error_rate": 0.1, "orientation_error_rate": 1.0,
+              "velocity": 1.0, "joint_velocity": 5.0, "force": 50.0, "current": 10.0}  # fmt: skip
 
     env = gym.make(ENV_ID)
     observer = AgentObservation(env)
@@ -343,14 +346,14 @@ def test_agent_observation_blocks_from_a_hand_made_observation() -> None:
     angle = (x_t[3:] - x[3:] + np.pi) % (2 * np.pi) - np.pi
     phase = 2 * np.pi * 0.3 / env.unwrapped.config.trajectory.period
     expected = {
-        "position_error": (x_t[:3] - x[:3]) / AGENT_OBSERVATION_SCALES["position_error"],
-        "orientation_error": angle / AGENT_OBSERVATION_SCALES["orientation_error"],
-        "position_error_rate": (dx_t[:3] - dx[:3]) / AGENT_OBSERVATION_SCALES["position_error_rate"],
-        "orientation_error_rate": (dx_t[3:] - dx[3:]) / AGENT_OBSERVATION_SCALES["orientation_error_rate"],
-        "velocity": dx[:3] / AGENT_OBSERVATION_SCALES["velocity"],
-        "joint_velocity": obs[OBS_INDEX["dq"]] / AGENT_OBSERVATION_SCALES["joint_velocity"],
-        "force": obs[OBS_INDEX["f_ext"]][:1] / AGENT_OBSERVATION_SCALES["force"],
-        "current": obs[OBS_INDEX["current"]] / AGENT_OBSERVATION_SCALES["current"],
+        "position_error": (x_t[:3] - x[:3]) / scales["position_error"],
+        "orientation_error": angle / scales["orientation_error"],
+        "position_error_rate": (dx_t[:3] - dx[:3]) / scales["position_error_rate"],
+        "orientation_error_rate": (dx_t[3:] - dx[3:]) / scales["orientation_error_rate"],
+        "velocity": dx[:3] / scales["velocity"],
+        "joint_velocity": obs[OBS_INDEX["dq"]] / scales["joint_velocity"],
+        "force": obs[OBS_INDEX["f_ext"]][:1] / scales["force"],
+        "current": obs[OBS_INDEX["current"]] / scales["current"],
         "base_voltage": base_v / 60.0,
         "previous_action": previous,
         "phase": [np.sin(phase), np.cos(phase)],

@@ -226,10 +226,11 @@ def test_a_constant_parameter_is_one_group_and_a_non_finite_metric_a_failure():
         rows.append(row)
     rows[3]["tracking_error"] = float("nan")
     rows[7]["peak_force"] = float("inf")
+    rows[9]["peak_force"] = float("nan")  # (NaN compares false with every bound: it must still count as beyond)
     out = summarize(rows, force_bound=150.0, error_bound=5e-3, bins=4)
     assert [g["n"] for g in out["failure_by_range"]["link_mass"]] == [12]
     assert len(out["failure_by_range"]["resistance"]) == 4
-    assert out["failures"]["error_above"]["k"] == 1 and out["failures"]["force_above"]["k"] == 1
+    assert out["failures"]["error_above"]["k"] == 1 and out["failures"]["force_above"]["k"] == 2
     assert out["metrics"]["tracking_error"]["n"] == 11
     finite = [r for i, r in enumerate(rows) if i != 3]
     expected = spearmanr([r["wall_stiffness"] for r in finite], [r["tracking_error"] for r in finite]).statistic

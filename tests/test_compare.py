@@ -178,6 +178,12 @@ def test_plateau_of_a_learning_curve():
     # 11 points, the last third their last 3 gains: 0.09 of the total gain over them flattens (over 4 it would be 0.2)
     curve = np.concatenate([np.linspace(0.0, 0.80, 7), [0.91, 0.94, 0.97, 1.0]])
     assert compare._plateau(steps, curve) == (7000, "flattened")
+    # the last third's gain counts from the point before it: 0.12 over the last 3 intervals (0.08 over the last 2)
+    curve = np.concatenate([np.linspace(0.0, 0.88, 8), [0.92, 0.96, 1.0]])
+    assert compare._plateau(steps, curve) == (None, "still improving")
+    # a point exactly at the tolerance (10 % of the gain of 10 below the end) is within it
+    curve = np.array([0.0, 5.0, 8.0, 9.0, 9.5] + [10.0] * 6)
+    assert compare._plateau(steps, curve) == (3000, "flattened")
 
 
 def test_an_interrupted_study_reuses_its_finished_jobs(tmp_path, monkeypatch):

@@ -192,13 +192,21 @@ def test_no_truncation_runs_past_the_desired_table():
     assert info["time"][0] == expected["time"]
 
 
-def test_energy_account_matches():
-    batched, reference = _make_pair(2, AutoresetMode.NEXT_STEP, track_energy=True, max_episode_steps=60)
+@pytest.mark.parametrize("wall", [{}, {"wall_position": 0.405, "wall_damping": 200.0}], ids=["free", "damped_wall"])
+def test_energy_account_matches(wall):
+    """The batched energy account equals the single env's, the wall's terms too (a damped wall in contact: its
+    stored energy and its damping loss, which uses the tip speed at both ends of each period)."""
+    batched, reference = _make_pair(2, AutoresetMode.NEXT_STEP, track_energy=True, max_episode_steps=60, **wall)
     batched.reset(seed=1)
     reference.reset(seed=1)
+    touched = False
     for _ in range(80):
         actions = np.full((2, 6), 12.0, dtype=np.float32)
-        _assert_info_equal(batched.step(actions)[4], reference.step(actions)[4], "energy")
+        info = batched.step(actions)[4]
+        _assert_info_equal(info, reference.step(actions)[4], "energy")
+        if "energy" in info:  # (not at the autoreset step)
+            touched |= bool(np.any(info["energy"]["wall_damping_loss"] > 1e-6))
+    assert touched == bool(wall)
 
 
 def test_speed_bound_counts_every_joint_in_the_batched_kernel():
@@ -362,8 +370,10 @@ def test_partial_reset_and_disabled_autoreset():
 
 def test_hold_keeps_sub_envs_exactly_and_leaves_the_others_bit_for_bit():
     """Sub-env 0 is never held (bit for bit the run without hold); 1 and 2 are held at times, 2 right after
-    its episodes end (keeping its pending autoreset): they continue as single envs that skipped those calls."""
-    kwargs = dict(randomization=True, sensor_noise=True, wall_position=0.42, max_penetration=0.022)
+    its episodes end (keeping its pending autoreset): they continue as single envs that skipped those calls (the
+    smoothness term too: a held sub-env's last applied voltage is the one before the hold)."""
+    kwargs = dict(randomization=True, sensor_noise=True, wall_position=0.42, max_penetration=0.022,
+                  reward_weights={"voltage_rate": 2.0})  # fmt: skip
     held_env = PumaImpedanceVectorEnv(3, max_episode_steps=120, **kwargs)
     free_env = PumaImpedanceVectorEnv(3, max_episode_steps=120, **kwargs)
     refs = {i: SyncVectorEnv([lambda: gym.make(ENV_ID, max_episode_steps=120, **kwargs)]) for i in (1, 2)}
