@@ -213,22 +213,43 @@ def test_penetration_and_speed_bounds_terminate():
     assert terminated and "speed" in info["termination_reason"]
 
 
-def test_speed_bound_counts_every_joint():
-    """The speed termination is on ``||q'||`` over all six joints: spinning the wrist alone (motor 6) trips it.
+@pytest.mark.parametrize("joint", range(6))
+def test_speed_bound_counts_every_joint(joint):
+    """The speed termination is on ``||q'||`` over all six joints: spinning any one motor alone trips it.
 
     The norm is taken here with NumPy from the observed joint speeds; the env must end the episode
     at the first step where it exceeds the bound, and not before.
     """
     env = gym.make("PumaImpedance-v0", max_joint_velocity=2.0)
     env.reset(seed=0)
+    action = np.zeros(6)
+    action[joint] = 60.0
     for _ in range(100):
-        _, _, terminated, _, info = env.step(np.array([0.0, 0.0, 0.0, 0.0, 0.0, 60.0]))
+        _, _, terminated, _, info = env.step(action)
         speed = float(np.linalg.norm(info["dq"]))
         assert terminated == (speed > 2.0), (speed, info["termination_reason"])
         if terminated:
             break
     assert terminated and "speed" in info["termination_reason"]
-    assert np.linalg.norm(info["dq"][:5]) < 1.0  # the wrist's joint 6 carries the speed
+    others = np.delete(info["dq"], joint)
+    assert np.linalg.norm(others) < 1.0  # the spun joint carries the speed
+
+
+@pytest.mark.parametrize("vector", [False, True])
+def test_the_observed_desired_trajectory_is_the_circle_at_the_observed_time(vector):
+    """x_d and x_d' of every observation are the trajectory's at that observation's time (not a step early or late),
+    from the reset on."""
+    from puma_impedance_env import PumaImpedanceVectorEnv
+
+    env = PumaImpedanceVectorEnv(2) if vector else gym.make("PumaImpedance-v0")
+    obs, _ = env.reset(seed=0)
+    trajectory = env.unwrapped.config.trajectory if not vector else env.config.trajectory
+    for k in range(60):
+        for row in np.atleast_2d(obs).astype(np.float64):
+            expected = trajectory.evaluate(row[0])
+            np.testing.assert_allclose(row[OBS_INDEX["x_d"]], expected[0], rtol=0, atol=1e-6, err_msg=f"step {k}")
+            np.testing.assert_allclose(row[OBS_INDEX["dx_d"]], expected[1], rtol=0, atol=1e-6, err_msg=f"step {k}")
+        obs = env.step(np.full((2, 6) if vector else 6, 5.0))[0]
 
 
 def test_time_limit_truncates():

@@ -135,9 +135,9 @@ def test_contact_substeps_weigh_every_joint_of_a_tip_off_the_wrist_centre() -> N
     """The rule's ``S = sum_j J_xj^2 / A_j`` runs over all six joints, the wrist's too.
 
     With a tool offset on the last link the wrist joints move the tip along x.  ``S`` is taken here
-    from Pinocchio's frame Jacobian and ``A_j = Jm / r^2`` of the raw motor fields; the wall
-    stiffness is chosen so that the module doc's rule asks for just over 16 sub-steps (32),
-    while ``S`` without the wrist joints would give 16.
+    from Pinocchio's frame Jacobian and ``A_j = Jm / r^2`` of the raw motor fields; for each joint
+    the wall stiffness is chosen so that the module doc's rule asks for just over 16 sub-steps
+    (32), while ``S`` without that joint's term would give 16: the single and the batched env take 32.
     """
     import gymnasium as gym
 
@@ -156,17 +156,25 @@ def test_contact_substeps_weigh_every_joint_of_a_tip_off_the_wrist_centre() -> N
                                   pin.LOCAL_WORLD_ALIGNED)[0]  # fmt: skip
     motor = MotorParameters()
     inverse_armature = motor.r**2 / motor.Jm
-    S = float(np.sum(jx**2 * inverse_armature))
-    S_arm = float(np.sum(jx[:3] ** 2 * inverse_armature[:3]))
-    stiffness = (16 * 1.005 * CONTACT_PHASE / DT) ** 2 / S  # the rule's need, dt sqrt(k S) / CONTACT_PHASE, is 16.08
-    assert DT * np.sqrt(stiffness * S_arm) / CONTACT_PHASE < 16  # (the wrist joints matter here)
-    kwargs = dict(links=links, wall_position=0.3, wall_stiffness=stiffness)
-    env = gym.make("PumaImpedance-v0", **kwargs)
-    env.reset(seed=0)
-    assert env.unwrapped.plant.penetration > 0 and env.unwrapped.plant.contact_substeps() == 32
-    vector = PumaImpedanceVectorEnv(2, **kwargs)
-    vector.reset(seed=0)
-    assert vector.plant.substep_counts().tolist() == [32, 32]
+    terms = jx**2 * inverse_armature
+    S = float(np.sum(terms))
+    checked = 0
+    for joint in range(6):
+        share = terms[joint] / S
+        if share < 1e-9:  # (a joint that does not move the tip along x here)
+            continue
+        need = 8.0 * (1.0 + 1.0 / np.sqrt(1.0 - share))  # the rule's need, dt sqrt(k S) / CONTACT_PHASE: above 16,
+        stiffness = (need * CONTACT_PHASE / DT) ** 2 / S  # and below it with S less this joint's term
+        assert DT * np.sqrt(stiffness * (S - terms[joint])) / CONTACT_PHASE < 16 < need
+        kwargs = dict(links=links, wall_position=0.3, wall_stiffness=stiffness)
+        env = gym.make("PumaImpedance-v0", **kwargs)
+        env.reset(seed=0)
+        assert env.unwrapped.plant.penetration > 0 and env.unwrapped.plant.contact_substeps() == 32, joint
+        vector = PumaImpedanceVectorEnv(2, **kwargs)
+        vector.reset(seed=0)
+        assert vector.plant.substep_counts().tolist() == [32, 32], joint
+        checked += 1
+    assert checked == 6  # (the tool offset puts every joint's motion on x)
 
 
 def test_reference_solver_stops_on_a_diverging_model(recorded_voltages):

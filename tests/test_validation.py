@@ -270,8 +270,9 @@ def test_termination_kernels_agree_on_the_non_finite_signal_code() -> None:
             for f, p, s, g in zip(finite, penetration, speed2, signals)] == expected  # fmt: skip
 
 
-def _inject_target(impedance, row, value) -> None:
-    """Make the target impedance's state ``value`` on its first axis after its next step (row of a batch).
+def _inject_target(impedance, row, value, index: int = 0) -> None:
+    """Make the target impedance's state ``value`` at ``index`` (0: x_t's first axis) after its next step (row of a
+    batch): that step's signals hold it at that entry alone.
 
     The single kernel steps it with its normal force only (``step_normal_force``), the batched one with ``step``.
     """
@@ -281,9 +282,9 @@ def _inject_target(impedance, row, value) -> None:
     def step(force):
         out = original(force)
         if row is None:
-            impedance.state[0] = value
+            impedance.state[index] = value
         else:
-            impedance.state[row, 0] = value
+            impedance.state[row, index] = value
         setattr(impedance, name, original)
         return out
 
@@ -307,6 +308,88 @@ def test_a_non_finite_signal_or_reward_ends_the_episode_with_the_last_finite_obs
     assert np.isfinite(reward) and all(np.isfinite(info2[k]).all() for k in ("x", "x_t", "dx_t", "f_ext", "q"))
     state = env.unwrapped.get_state()
     assert np.isfinite(state.plant).all() and np.isfinite(state.impedance).all()
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # (the NaN's arithmetic)
+@pytest.mark.parametrize("vector", [False, True])
+def test_every_state_entry_gone_non_finite_ends_the_episode_with_a_finite_observation(vector) -> None:
+    """Each of the 18 plant and 12 target-impedance state entries made NaN in a snapshot (so every signal of the
+    observation goes non-finite through an entry of its own, the last of x_t' too): the next step ends the episode
+    with a finite observation and reward; in a vector env that sub-env alone."""
+    from dataclasses import replace
+
+    env = PumaImpedanceVectorEnv(2, wall_position=0.5) if vector else PumaImpedanceEnv(wall_position=0.5)
+    env.reset(seed=3)
+    action = np.full((2, 6) if vector else (6,), 5.0)
+    for _ in range(300):  # (in contact: the force and its target are non-zero)
+        env.step(action)
+    snapshot = env.get_state(1) if vector else env.get_state()
+    for field, size in (("plant", 18), ("impedance", 12)):
+        for k in range(size):
+            bad = np.array(getattr(snapshot, field))
+            bad[k] = np.nan
+            if vector:
+                env.set_state(env.get_state(0), 0)  # (sub-env 0 continues from where it stands)
+                env.set_state(replace(snapshot, **{field: bad}), 1)
+            else:
+                env.set_state(replace(snapshot, **{field: bad}))
+            obs, reward, terminated, truncated, info = env.step(action)
+            where = f"{field}[{k}]"
+            assert np.isfinite(obs).all() and np.isfinite(reward).all(), where
+            if vector:
+                assert terminated.tolist() == [False, True], where
+            else:
+                assert terminated and "non-finite" in info["termination_reason"], where
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+@pytest.mark.parametrize("vector", [False, True])
+def test_each_target_signal_alone_gone_non_finite_ends_the_episode(vector) -> None:
+    """NaN in one entry of x_t or x_t' alone (put into the target impedance's state right after its step, so that
+    step's signals hold it at that entry only, the observation's last entry included): the episode ends with the
+    last finite observation, in a vector env that sub-env alone."""
+    from puma_impedance_env import OBS_INDEX
+
+    for index in range(12):
+        name = "x_t" if index < 6 else "dx_t"
+        env = PumaImpedanceVectorEnv(2) if vector else PumaImpedanceEnv()
+        env.reset(seed=3)
+        action = np.full((2, 6) if vector else (6,), 5.0)
+        obs = env.step(action)[0]
+        _inject_target(env.simulator.impedance, 1 if vector else None, np.nan, index)
+        obs2, reward, terminated, _, info = env.step(action)
+        where = f"{name}[{index % 6}] (observation entry {OBS_INDEX[name].start + index % 6})"
+        assert np.isfinite(obs2).all() and np.isfinite(reward).all(), where
+        if vector:
+            assert terminated.tolist() == [False, True] and name in info["termination_reason"][1], where
+            np.testing.assert_array_equal(obs2[1], obs[1], err_msg=where)
+        else:
+            assert terminated and name in info["termination_reason"], where
+            np.testing.assert_array_equal(obs2, obs, err_msg=where)
+
+
+@pytest.mark.parametrize("vector", [False, True])
+def test_a_reward_beyond_the_float32_range_ends_the_episode_though_the_signals_are_finite(vector) -> None:
+    """A target 1e35 m away (finite in float32) with the position weight at its largest, 1e6: every signal is within
+    1e38, the reward is not (about -1e41); the episode ends naming the reward term, with a finite reward."""
+    from dataclasses import replace
+
+    kwargs = dict(reward_weights={"position": 1e6})
+    env = PumaImpedanceVectorEnv(2, **kwargs) if vector else PumaImpedanceEnv(**kwargs)
+    env.reset(seed=3)
+    action = np.full((2, 6) if vector else (6,), 5.0)
+    env.step(action)
+    snapshot = env.get_state(1) if vector else env.get_state()
+    far = np.array(snapshot.impedance)
+    far[0] = 1e35
+    if vector:
+        env.set_state(replace(snapshot, impedance=far), 1)
+    else:
+        env.set_state(replace(snapshot, impedance=far))
+    obs, reward, terminated, _, info = env.step(action)
+    reason = info["termination_reason"][1] if vector else info["termination_reason"]
+    assert (terminated.tolist() == [False, True]) if vector else terminated
+    assert "reward_position" in reason and np.isfinite(reward).all() and np.abs(reward).max() < 1e38
 
 
 def test_a_non_finite_force_measurement_ends_the_episode_naming_f_ext() -> None:

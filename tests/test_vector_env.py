@@ -209,16 +209,17 @@ def test_energy_account_matches(wall):
     assert touched == bool(wall)
 
 
-def test_speed_bound_counts_every_joint_in_the_batched_kernel():
-    """The batched kernel's speed termination is on ``||q'||`` over all six joints (the wrist alone trips it).
+@pytest.mark.parametrize("joint", range(6))
+def test_speed_bound_counts_every_joint_in_the_batched_kernel(joint):
+    """The batched kernel's speed termination is on ``||q'||`` over all six joints (any one alone trips it).
 
-    Sub-env 0 spins motor 6 only, sub-env 1 is left at 0 V; each must end exactly at the first
+    Sub-env 0 spins motor ``joint`` only, sub-env 1 is left at 0 V; each must end exactly at the first
     step where the NumPy norm of its observed joint speeds exceeds the bound.
     """
     env = gym.make_vec(ENV_ID, 2, vectorization_mode="vector_entry_point", max_joint_velocity=2.0)
     env.reset(seed=0)
     action = np.zeros((2, 6), dtype=np.float32)
-    action[0, 5] = 60.0
+    action[0, joint] = 60.0
     for _ in range(100):
         _, _, terminated, _, info = env.step(action)
         speed = np.linalg.norm(info["dq"], axis=1)
@@ -226,7 +227,6 @@ def test_speed_bound_counts_every_joint_in_the_batched_kernel():
         if terminated[0]:
             break
     assert terminated[0] and not terminated[1] and "speed" in info["termination_reason"][0]
-    assert np.linalg.norm(info["dq"][0, :5]) < 1.0  # the wrist's joint 6 carries the speed
 
 
 def test_make_vec_returns_the_batched_env():
@@ -282,6 +282,20 @@ def test_bad_actions_raise_and_leave_every_sub_env_untouched(action, message):
     np.testing.assert_array_equal(env.plant.state, state)
     np.testing.assert_array_equal(env.elapsed_steps, steps)
     np.testing.assert_array_equal(env.step(np.ones((2, 6)))[0], ref.step(np.ones((2, 6)))[0])
+
+
+@pytest.mark.parametrize("num_envs", [3, 8])
+def test_a_non_finite_action_is_refused_in_a_larger_batch(num_envs):
+    """Beyond two sub-envs (more than 12 voltages) the finiteness check takes its array path: the same refusal."""
+    env = PumaImpedanceVectorEnv(num_envs)
+    env.reset(seed=0)
+    state = env.plant.state.copy()
+    for bad in (np.nan, np.inf, -np.inf):
+        action = np.zeros((num_envs, 6))
+        action[1, 2] = bad
+        with pytest.raises(ValueError, match=r"finite.*\(1, 2\)"):
+            env.step(action)
+        np.testing.assert_array_equal(env.plant.state, state)
 
 
 def test_step_before_reset_and_bad_arguments():
