@@ -140,6 +140,27 @@ def test_verdicts_follow_the_intervals():
     assert smooth["residual:voltage:td3:nominal:smooth"]["removes_chattering"] is False
 
 
+def test_beating_needs_the_paired_interval_and_randomization_is_judged_on_held_out_conditions_only():
+    """A lower mean whose paired interval crosses 0 does not beat the base; randomized training that helps on the
+    training conditions only buys no held-out robustness: the verdict counts the held-out conditions, 0 of 1."""
+    base = _result("base:fs_ff", 0, _same([1.5e-3]))
+    wide = [_result("residual:fs_ff:ppo:nominal", s, _same([e])) for s, e in enumerate((0.5e-3, 2.0e-3, 1.0e-3))]
+    nominal = [_result("residual:fs_ff:sac:nominal", s, _same([1.0e-3 + 1e-5 * s])) for s in range(3)]
+    randomized = [_result("residual:fs_ff:sac:randomized", s,
+                          {c: [(0.8e-3 if c in ("nominal", "randomized") else 1.0e-3) + 1e-5 * s] for c in CONDITIONS})
+                  for s in range(3)]  # fmt: skip
+    summary = summarize_results([base, *wide, *nominal, *randomized])
+    answers = verdicts(summary, {})
+    assert np.mean([0.5e-3, 2.0e-3, 1.0e-3]) < 1.5e-3  # (a lower mean ...)
+    beat = answers["rl_beats_strongest_classical"]["evidence"]["beat_fs_ff_per_condition"]
+    assert "residual:fs_ff:ppo:nominal" not in beat["nominal"] and "residual:fs_ff:sac:nominal" in beat["nominal"]
+    dr = answers["randomization_buys_robustness"]
+    assert set(dr["evidence"]["residual:fs_ff:sac:randomized"]) == set(HELD_OUT_CONDITIONS)
+    assert all(f"{c}: 0 of 1" in dr["answer"] for c in HELD_OUT_CONDITIONS) and "nominal:" not in dr["answer"]
+    training = summary["residual:fs_ff:sac:randomized"]["nominal"]["difference_to_nominal_training"]["rms_error_target"]
+    assert training.mean == pytest.approx(-0.2e-3)  # (it does help on the training plant, which does not count)
+
+
 def test_paired_differences_are_means_by_seed_whatever_the_order_and_twins_need_the_same_seeds():
     """Per seed the mean (not the median) of the per-episode differences; the same whatever order the runs arrive in;
     a randomized-training twin compared only when its seeds are the nominal runs' own."""

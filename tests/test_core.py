@@ -342,3 +342,46 @@ def test_percentiles_interpolate_linearly() -> None:
     got = percentiles(range(1, 101))
     for q in (5, 50, 95, 99):
         assert got[f"p{q}"] == pytest.approx(1 + q * 99 / 100, rel=1e-12)
+
+
+# --- episode metrics on synthetic records with known answers -------------------------------------
+def _synthetic_record(steps: int = 3000, dt: float = 1e-3):
+    """A record of ``steps`` steps: everything at rest at zero; the caller fills the signal under test."""
+    from puma_impedance_env.evaluation import EpisodeRecord
+
+    t = dt * np.arange(1, steps + 1)
+    zeros6 = np.zeros((steps, 6))
+    return EpisodeRecord(time=t, x=zeros6.copy(), x_d=zeros6.copy(), x_t=zeros6.copy(), force=np.zeros(steps),
+                         voltage=zeros6.copy(), action=zeros6.copy(), saturated=np.zeros((steps, 6), dtype=bool),
+                         current=zeros6.copy(), reward=np.zeros(steps), dt=dt)  # fmt: skip
+
+
+def test_episode_metrics_on_records_with_known_answers():
+    """Each metric of the reproduction table against a closed form or NumPy/SciPy on a signal built for it:
+    the RMS over t > 1 s only (a square wave of known RMS and another mean absolute value), the dominant frequency
+    of a 7 Hz sine on a large offset (SciPy's periodogram agrees), saturation per motor, the first contact time."""
+    from scipy.signal import periodogram
+
+    from puma_impedance_env.evaluation import episode_metrics
+
+    record = _synthetic_record()
+    t = record.time
+    # the error to x_t: 1 m before t = 1 s (outside the window), then a square wave between 1 mm and 3 mm
+    square = np.where((np.arange(len(t)) // 50) % 2 == 0, 1e-3, 3e-3)
+    record.x[:, 0] = np.where(t > 1.0, square, 1.0)
+    m = episode_metrics(record, timing=False, reference=np.zeros_like(record.x))
+    window = square[t > 1.0]
+    assert m["rms_error_target"] == pytest.approx(math.sqrt(np.mean(window**2)), rel=1e-12)  # sqrt(5) mm
+    assert m["rms_error_target"] == pytest.approx(math.sqrt(5.0) * 1e-3, rel=1e-3)
+    assert m["max_error_target"] == pytest.approx(3e-3)
+    # voltages: motor 0 a 7 Hz sine on a 30 V offset; motor 1 saturated half of the steps, the others never
+    record.voltage[:, 0] = 30.0 + 2.0 * np.sin(2 * np.pi * 7.0 * t)
+    record.saturated[::2, 1] = True
+    record.force[1234:] = 10.0  # contact from step 1234 on
+    m = episode_metrics(record, timing=False, reference=np.zeros_like(record.x))
+    freqs, power = periodogram(record.voltage[t > 1.0, 0], fs=1.0 / record.dt, detrend="constant")
+    assert m["dominant_frequency"][0] == pytest.approx(7.0, abs=0.5) and m["dominant_frequency"][0] == freqs[np.argmax(power)]
+    assert m["saturation_percent"] == [0.0, 50.0, 0.0, 0.0, 0.0, 0.0]
+    assert m["first_contact_time"] == t[1234]
+    steps = np.abs(np.diff(record.voltage, axis=0))
+    assert m["mean_voltage_step"] == pytest.approx(steps.sum() / steps.size, rel=1e-12)  # (mean over steps and motors)
