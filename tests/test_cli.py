@@ -304,7 +304,7 @@ def test_ctrl_c_saves_a_consistent_model_and_run_json_and_exits_130(tmp_path) ->
 
 def test_sigterm_stops_a_command_as_ctrl_c_does_and_leaves_no_staging_folder(tmp_path) -> None:
     """``kill``/``timeout`` (SIGTERM) during a robustness run: the staging folder beside --out is removed, nothing is
-    written, one line on stderr, exit status 143."""
+    written, stderr ends with one line saying so (after the progress bar, if it had started), exit status 143."""
     out = tmp_path / "study"
     argv = [sys.executable, "-m", "agents.cli", "robustness", "--episodes", "400", "--executor", "serial",
             "--out", str(out)]  # fmt: skip
@@ -321,7 +321,7 @@ def test_sigterm_stops_a_command_as_ctrl_c_does_and_leaves_no_staging_folder(tmp
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == 143, stderr
-    assert stderr.strip() == "puma-impedance robustness: terminated", stderr
+    assert "Traceback" not in stderr and stderr.rstrip().endswith("puma-impedance robustness: terminated"), stderr
     assert sorted(tmp_path.iterdir()) == []
 
 
