@@ -299,25 +299,27 @@ def test_each_controller_is_held_to_what_it_is_designed_to_follow():
         assert row["tracking_error"] == row[key]
 
 
+def _run_metrics(**kw) -> dict:
+    """A run's metrics for the reproduction verdicts: an FS-like run, with ``kw`` changed."""
+    base = {"saturation_percent": [0.0] * 6, "dominant_frequency": [1.0] * 6, "peak_current": [10.0] * 6,
+            "rms_error_target": 7e-3, "rms_error_reference": 1.5e-3, "max_error_reference": 2e-3,
+            "mean_voltage_step": 0.06, "peak_force": 60.0}  # fmt: skip
+    base.update(kw)
+    return base
+
+
 def test_reproduction_verdicts_follow_the_metrics():
     from controllers.experiments.reproduce import verdicts
 
-    def run(**kw):
-        base = {"saturation_percent": [0.0] * 6, "dominant_frequency": [1.0] * 6, "peak_current": [10.0] * 6,
-                "rms_error_target": 7e-3, "rms_error_reference": 1.5e-3, "max_error_reference": 2e-3,
-                "mean_voltage_step": 0.06, "peak_force": 60.0}  # fmt: skip
-        base.update(kw)
-        return base
-
     sensitivity = [{"gamma": 1e-5, "rms_error_reference": 1.5e-3}]
-    m = {"voltage": run(saturation_percent=[30.0] * 6, dominant_frequency=[45.0] * 6), "fs": run(),
-         "fs_no_corrective": run(rms_error_reference=1.7e-3), "fs_ff": run(rms_error_target=1.5e-3)}  # fmt: skip
+    m = {"voltage": _run_metrics(saturation_percent=[30.0] * 6, dominant_frequency=[45.0] * 6), "fs": _run_metrics(),
+         "fs_no_corrective": _run_metrics(rms_error_reference=1.7e-3), "fs_ff": _run_metrics(rms_error_target=1.5e-3)}  # fmt: skip
     got = {v["claim"]: v["verdict"] for v in verdicts(m, sensitivity)}
     assert got == {"a": "reproduced", "b": "reproduced", "c": "reproduced in part", "ff": "holds"}
-    m["voltage"] = run(saturation_percent=[1.0] * 6, dominant_frequency=[45.0] * 6)  # no saturation: no failure shown
-    m["fs"] = run(rms_error_reference=4e-3)  # twice the paper's error
-    m["fs_no_corrective"] = run(rms_error_reference=8e-3)  # a marked rise
-    m["fs_ff"] = run(rms_error_target=6e-3)  # no better than FS
+    m["voltage"] = _run_metrics(saturation_percent=[1.0] * 6, dominant_frequency=[45.0] * 6)  # no saturation: no failure shown
+    m["fs"] = _run_metrics(rms_error_reference=4e-3)  # twice the paper's error
+    m["fs_no_corrective"] = _run_metrics(rms_error_reference=8e-3)  # a marked rise
+    m["fs_ff"] = _run_metrics(rms_error_target=6e-3)  # no better than FS
     got = {v["claim"]: v["verdict"] for v in verdicts(m, sensitivity)}
     assert got == {"a": "not reproduced", "b": "not reproduced", "c": "reproduced", "ff": "does not hold"}
 
@@ -328,38 +330,31 @@ def test_each_criterion_of_each_reproduction_verdict_decides_on_its_own():
     2.5 mm, a 50 % rise, half the error at most twice as rough)."""
     from controllers.experiments.reproduce import verdicts
 
-    def run(**kw):
-        base = {"saturation_percent": [0.0] * 6, "dominant_frequency": [1.0] * 6, "peak_current": [10.0] * 6,
-                "rms_error_target": 7e-3, "rms_error_reference": 1.5e-3, "max_error_reference": 2e-3,
-                "mean_voltage_step": 0.06, "peak_force": 60.0}  # fmt: skip
-        base.update(kw)
-        return base
-
     def got(**runs):
-        m = {"voltage": run(saturation_percent=[30.0] * 6, dominant_frequency=[45.0] * 6), "fs": run(),
-             "fs_no_corrective": run(rms_error_reference=3e-3), "fs_ff": run(rms_error_target=1.5e-3)}  # fmt: skip
+        m = {"voltage": _run_metrics(saturation_percent=[30.0] * 6, dominant_frequency=[45.0] * 6), "fs": _run_metrics(),
+             "fs_no_corrective": _run_metrics(rms_error_reference=3e-3), "fs_ff": _run_metrics(rms_error_target=1.5e-3)}  # fmt: skip
         m.update(runs)
         return {v["claim"]: v["verdict"] for v in verdicts(m, [{"gamma": 1e-5, "rms_error_reference": 1.5e-3}])}
 
     assert got() == {"a": "reproduced", "b": "reproduced", "c": "reproduced", "ff": "holds"}
     # (a): saturating but not chattering (5 Hz), chattering but not saturating, at each threshold
-    assert got(voltage=run(saturation_percent=[30.0] * 6, dominant_frequency=[5.0] * 6))["a"] == "not reproduced"
-    assert got(voltage=run(saturation_percent=[30.0] * 6, dominant_frequency=[10.0] * 6))["a"] == "not reproduced"
-    assert got(voltage=run(saturation_percent=[5.0] * 6, dominant_frequency=[45.0] * 6))["a"] == "not reproduced"
+    assert got(voltage=_run_metrics(saturation_percent=[30.0] * 6, dominant_frequency=[5.0] * 6))["a"] == "not reproduced"
+    assert got(voltage=_run_metrics(saturation_percent=[30.0] * 6, dominant_frequency=[10.0] * 6))["a"] == "not reproduced"
+    assert got(voltage=_run_metrics(saturation_percent=[5.0] * 6, dominant_frequency=[45.0] * 6))["a"] == "not reproduced"
     # (b): each of its three conditions alone
-    assert got(fs=run(saturation_percent=[1.0] + [0.0] * 5))["b"] == "not reproduced"  # any saturation
-    assert got(fs=run(mean_voltage_step=0.6))["b"] == "not reproduced"
-    assert got(fs=run(rms_error_reference=2.6e-3), fs_no_corrective=run(rms_error_reference=5.2e-3))["b"] == "not reproduced"
+    assert got(fs=_run_metrics(saturation_percent=[1.0] + [0.0] * 5))["b"] == "not reproduced"  # any saturation
+    assert got(fs=_run_metrics(mean_voltage_step=0.6))["b"] == "not reproduced"
+    assert got(fs=_run_metrics(rms_error_reference=2.6e-3), fs_no_corrective=_run_metrics(rms_error_reference=5.2e-3))["b"] == "not reproduced"
     # (c): a rise of exactly 50 % is marked; a smaller one is in part; none or a fall is not reproduced
     exact = 2.0**-9  # (powers of two: a rise of exactly 0.5 in floating point)
-    assert got(fs=run(rms_error_reference=exact), fs_no_corrective=run(rms_error_reference=1.5 * exact))["c"] == "reproduced"
-    assert got(fs_no_corrective=run(rms_error_reference=2.0e-3))["c"] == "reproduced in part"
-    assert got(fs_no_corrective=run(rms_error_reference=1.5e-3))["c"] == "not reproduced"
-    assert got(fs_no_corrective=run(rms_error_reference=1.2e-3))["c"] == "not reproduced"
+    assert got(fs=_run_metrics(rms_error_reference=exact), fs_no_corrective=_run_metrics(rms_error_reference=1.5 * exact))["c"] == "reproduced"
+    assert got(fs_no_corrective=_run_metrics(rms_error_reference=2.0e-3))["c"] == "reproduced in part"
+    assert got(fs_no_corrective=_run_metrics(rms_error_reference=1.5e-3))["c"] == "not reproduced"
+    assert got(fs_no_corrective=_run_metrics(rms_error_reference=1.2e-3))["c"] == "not reproduced"
     # (ff): half the error but three times as rough does not hold; exactly twice as rough does
-    assert got(fs_ff=run(rms_error_target=1.5e-3, mean_voltage_step=0.18))["ff"] == "does not hold"
-    assert got(fs_ff=run(rms_error_target=1.5e-3, mean_voltage_step=0.12))["ff"] == "holds"
-    assert got(fs_ff=run(rms_error_target=3.5e-3))["ff"] == "does not hold"  # (exactly half: not below it)
+    assert got(fs_ff=_run_metrics(rms_error_target=1.5e-3, mean_voltage_step=0.18))["ff"] == "does not hold"
+    assert got(fs_ff=_run_metrics(rms_error_target=1.5e-3, mean_voltage_step=0.12))["ff"] == "holds"
+    assert got(fs_ff=_run_metrics(rms_error_target=3.5e-3))["ff"] == "does not hold"  # (exactly half: not below it)
 
 
 def test_failure_onset_brackets_a_threshold():
