@@ -41,7 +41,7 @@ from puma_impedance_env import config_of
 from puma_impedance_env.core import OBS_INDEX, layout_index
 from puma_impedance_env.kinematics import wrap_angles
 
-__all__ = ["AgentObservation", "AGENT_OBSERVATION_LAYOUT", "AGENT_OBSERVATION_SCALES", "OBSERVATION_CLIP"]
+__all__ = ["AgentObservation", "AGENT_OBSERVATION_LAYOUT", "AGENT_OBSERVATION_SIZE", "AGENT_OBSERVATION_SCALES", "OBSERVATION_CLIP"]
 
 #: block name -> size, in order.
 AGENT_OBSERVATION_LAYOUT: tuple[tuple[str, int], ...] = (
@@ -57,6 +57,9 @@ AGENT_OBSERVATION_LAYOUT: tuple[tuple[str, int], ...] = (
     ("previous_action", 6),
     ("phase", 2),
 )
+
+#: entries of the agent's observation
+AGENT_OBSERVATION_SIZE: int = sum(size for _, size in AGENT_OBSERVATION_LAYOUT)
 
 #: block name -> the typical magnitude each block is divided by (SI units; ``base_voltage`` uses ``v_max``).
 AGENT_OBSERVATION_SCALES: dict[str, float] = {
@@ -88,7 +91,7 @@ class AgentObservation:
         self.v_max = float(config.motor.v_max)
         self.angular_frequency = 2.0 * math.pi / float(config.trajectory.period)
         self.index: dict[str, slice] = layout_index(AGENT_OBSERVATION_LAYOUT)
-        self.size = sum(size for _, size in AGENT_OBSERVATION_LAYOUT)
+        self.size = AGENT_OBSERVATION_SIZE
         self.space = spaces.Box(-OBSERVATION_CLIP, OBSERVATION_CLIP, shape=(self.size,), dtype=np.float32)
         scales = dict(AGENT_OBSERVATION_SCALES, base_voltage=self.v_max)
         self._inverse_scale = np.concatenate(

@@ -512,6 +512,13 @@ def _discard(out: Path, created: bool, previous: Path | None) -> None:
         previous.rmdir()
 
 
+def _close(*envs: Any) -> None:
+    """Close the envs a run made so far (``None``: not made yet)."""
+    for env in envs:
+        if env is not None:
+            env.close()
+
+
 def _settle(previous: Path | None) -> None:
     """The new run has started: the previous run's outputs go."""
     if previous is not None:
@@ -589,15 +596,11 @@ def train(config: TrainConfig) -> TrainResult:
                 **plan.algo_kwargs,
             )
         except (ValueError, TypeError, AssertionError, RuntimeError) as exc:  # a value SB3 or torch refuses: leave nothing behind
-            for closable in (env, eval_env):
-                if closable is not None:
-                    closable.close()
+            _close(env, eval_env)
             _discard(out, created, previous)
             raise ValueError(f"{config.algo.upper()} refused the hyperparameters: {exc}") from exc
         except KeyboardInterrupt:  # a second Ctrl-C before training started: nothing trained to save
-            for closable in (env, eval_env):
-                if closable is not None:
-                    closable.close()
+            _close(env, eval_env)
             if previous is not None:  # (the previous run stays, as it was)
                 _discard(out, created, previous)
             else:
@@ -605,8 +608,7 @@ def train(config: TrainConfig) -> TrainResult:
                 info.save(out / "run.json")
             raise
         if interrupt.requested and previous is not None:  # Ctrl-C before training started: the previous run stays
-            for closable in (env, eval_env):
-                closable.close()
+            _close(env, eval_env)
             _discard(out, created, previous)
             raise KeyboardInterrupt
         _settle(previous)
@@ -698,9 +700,9 @@ def load_run(model_path: str | Path, algo: str | None = None) -> tuple[Any, RunI
         model = algorithm_class(info.algo).load(str(path), device="cpu")
     except Exception as exc:  # a corrupt archive, or one of another algorithm
         raise ValueError(f"{path} could not be loaded as a {info.algo.upper()} model: {type(exc).__name__}: {exc}") from None
-    from .observation import AGENT_OBSERVATION_LAYOUT
+    from .observation import AGENT_OBSERVATION_SIZE
 
-    expected = ((sum(size for _, size in AGENT_OBSERVATION_LAYOUT),), (6,))
+    expected = ((AGENT_OBSERVATION_SIZE,), (6,))
     got = (getattr(model.observation_space, "shape", None), getattr(model.action_space, "shape", None))
     if got != expected:
         raise ValueError(f"{path} is a model of another env: it takes observations {got[0]} and gives actions {got[1]}, "
