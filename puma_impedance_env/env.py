@@ -22,7 +22,7 @@ from .core import OBS_INDEX, OBS_SIZE, RENDER_MODES, SIGNAL_NAMES, RewardWeights
 from .motors import MotorParameters
 from .plant import ElectromechanicalPlant, EnergyMeter, PlantParameters
 from .randomization import DomainRandomization, SensorNoise
-from .rendering import check_render_every, render_fps_of
+from .rendering import PumaRenderer, check_render_every, render_fps_of
 from .simulator import EnvState, Simulator, generator_from_state, generator_state, restore_space_generators, space_generator_states
 from .task import CircleTrajectory, TargetImpedance
 
@@ -250,8 +250,12 @@ class PumaImpedanceEnv(ConfigParameters, gym.Env[np.ndarray, np.ndarray]):
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(OBS_SIZE,), dtype=np.float32)
         self.obs_index: dict[str, slice] = dict(OBS_INDEX)
         """name -> slice of the observation."""
-        self._renderer: Any = None
-        self._picture: dict[str, Any] | None = None  # a restored picture, for the renderer not built yet
+        self.renderer = PumaRenderer(
+            self.simulator.arm, self.config.trajectory, human=render_mode == "human",
+            frame_interval=self.render_every * self.config.dt,
+        )  # fmt: skip
+        """Draws the plant (:class:`~.rendering.PumaRenderer`, built from the simulator's handles; its figure is made
+        at the first ``render()``)."""
 
     # --- handles of the kernel ----------------------------------------------------------------------
     arm: PumaArm = property(lambda self: self.simulator.arm)  # type: ignore[assignment]
@@ -267,9 +271,7 @@ class PumaImpedanceEnv(ConfigParameters, gym.Env[np.ndarray, np.ndarray]):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         self.simulator.reset(self.np_random, self.np_random_seed)
-        self._picture = None
-        if self._renderer is not None:
-            self._renderer.clear_trail()
+        self.renderer.clear_trail()
         info = self._info()
         info["plant_parameters"] = self.simulator.parameters.as_dict()
         return self.simulator.signals.astype(np.float32), info
@@ -318,7 +320,7 @@ class PumaImpedanceEnv(ConfigParameters, gym.Env[np.ndarray, np.ndarray]):
         :raises RuntimeError: before the first reset.
         """
         state = self.simulator.get_state()
-        picture = self._renderer.picture_state() if self._renderer is not None else self._picture
+        picture = self.renderer.picture_state()
         return state if picture is None else replace(state, picture=picture)
 
     def set_state(self, state: EnvState) -> None:
@@ -330,10 +332,7 @@ class PumaImpedanceEnv(ConfigParameters, gym.Env[np.ndarray, np.ndarray]):
         if rng is not None:
             self.np_random = rng
             self._np_random_seed = -1 if state.rng_seed is None else state.rng_seed
-        if self._renderer is not None:
-            self._renderer.set_picture_state(state.picture)
-        else:
-            self._picture = state.picture
+        self.renderer.set_picture_state(state.picture)
 
     def __reduce__(self) -> tuple[Any, ...]:
         """Copies and pickles rebuild the env from its arguments and continue from its snapshot."""
@@ -352,22 +351,11 @@ class PumaImpedanceEnv(ConfigParameters, gym.Env[np.ndarray, np.ndarray]):
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human' to gym.make")
             return None
         sim = self.simulator
-        if self._renderer is None:
-            from .rendering import PumaRenderer
-
-            self._renderer = PumaRenderer(
-                sim.arm, self.config.trajectory, human=self.render_mode == "human",
-                frame_interval=self.render_every * self.config.dt,
-            )  # fmt: skip
-            self._renderer.set_picture_state(self._picture)
-            self._picture = None
         plant = sim.plant
-        return self._renderer.draw(plant.q, plant.tip_position, plant.wall.position, plant.force, sim.time)
+        return self.renderer.draw(plant.q, plant.tip_position, plant.wall.position, plant.force, sim.time)
 
     def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        self.renderer.close()
         super().close()
 
 

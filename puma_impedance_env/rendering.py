@@ -2,8 +2,10 @@
 
 The renderer is built from the simulator's handles (the arm and the desired trajectory),
 never from an env, and draws what it is given: joint positions, tip position, wall
-position, contact force and time.  The single env draws its plant; the vector env one
-renderer per sub-env.
+position, contact force and time.  The single env holds one, made with the env; the
+vector env one per sub-env.  A renderer costs nothing until it draws: its figure is made
+at the first drawing, while its picture's state (the trail and the drawing schedule, which
+snapshots carry) lives from the start, so a restored env needs no pending copy of it.
 
 Speed: the 3D axes, the wall and the desired circle are drawn once and kept as a
 background image; each frame restores it and draws only the moving artists (the arm,
@@ -85,30 +87,38 @@ class PumaRenderer:
         self.arm = arm
         self.trajectory = trajectory
         self.human = human
+        self.size = int(size)
         self.frame_interval = float(frame_interval)
-        dpi = 96
-        if human:
-            import matplotlib.pyplot as plt
-
-            self.fig = plt.figure(figsize=(size / dpi, size / dpi), dpi=dpi)
-        else:
-            from matplotlib.backends.backend_agg import FigureCanvasAgg
-            from matplotlib.figure import Figure
-
-            self.fig = Figure(figsize=(size / dpi, size / dpi), dpi=dpi)
-            FigureCanvasAgg(self.fig)
-        self._data = arm.model.createData()
+        self.fig: Any = None
+        """The Matplotlib figure, built at the first drawing (``None`` before it and after :meth:`close`)."""
+        self._data: Any = None
         self._trail: list[np.ndarray] = []
         self._last_time = -1.0
         self._frame: np.ndarray | None = None
         self._frame_time = -np.inf
         self._drawn: tuple[Any, ...] | None = None  # the last drawing's inputs (a restored picture's frame is redrawn from them)
+        self._clock_offset: float | None = None
+
+    # --- figure -------------------------------------------------------------------------------------
+    def _build_figure(self) -> None:
+        """The figure, off screen or in a window: built at the first drawing, so a renderer costs nothing until then."""
+        dpi = 96
+        if self.human:
+            import matplotlib.pyplot as plt
+
+            self.fig = plt.figure(figsize=(self.size / dpi, self.size / dpi), dpi=dpi)
+        else:
+            from matplotlib.backends.backend_agg import FigureCanvasAgg
+            from matplotlib.figure import Figure
+
+            self.fig = Figure(figsize=(self.size / dpi, self.size / dpi), dpi=dpi)
+            FigureCanvasAgg(self.fig)
+        self._data = self.arm.model.createData()
         self._wall: Any = None
         self._wall_position: float | None = None
         self._background: Any = None
         self._shown = False
-        self._clock_offset: float | None = None
-        self._build_axes(trajectory)
+        self._build_axes(self.trajectory)
         self.fig.canvas.mpl_connect("draw_event", self._on_draw)
 
     # --- figure -------------------------------------------------------------------------------------
@@ -205,7 +215,8 @@ class PumaRenderer:
         due = time >= self._frame_time + self.frame_interval - _TIME_TOLERANCE
         if not due and self._frame is None and self._drawn is not None and not self.human:
             self._render(*self._drawn)  # (a restored picture: the frame the original holds, from its inputs)
-        if not due and wall_position == self._wall_position and (self._frame is not None or self.human):
+        drawn_here = self.fig is not None and wall_position == self._wall_position
+        if not due and drawn_here and (self._frame is not None or self.human):
             return None if self.human else self._frame
         self._frame_time = time
         self._drawn = (np.array(q, dtype=float), wall_position, float(force), float(time), len(self._trail))
@@ -213,6 +224,8 @@ class PumaRenderer:
 
     def _render(self, q: np.ndarray, wall_position: float, force: float, time: float, trail_length: int) -> np.ndarray | None:
         """Draw the arm at ``q`` with the first ``trail_length`` points of the trail; the frame, or ``None`` in ``human``."""
+        if self.fig is None:
+            self._build_figure()
         if wall_position != self._wall_position:
             self._set_wall(wall_position)
         pts = self._skeleton(q)
@@ -254,9 +267,11 @@ class PumaRenderer:
             canvas.start_event_loop(wait)
 
     def close(self) -> None:
-        if self.human:
+        """Drop the figure (and its window) and the trail; a later drawing builds a new figure."""
+        if self.fig is not None and self.human:
             import matplotlib.pyplot as plt
 
             plt.close(self.fig)
-        self._trail.clear()
-        self._frame = None
+        self.fig = None
+        self._data = None
+        self.clear_trail()

@@ -28,7 +28,7 @@ from .config import ConfigParameters, EnvConfig
 from .core import OBS_INDEX, OBS_SIZE, RENDER_MODES, SIGNAL_NAMES, check_action, check_render_mode
 from .plant import PlantParameters
 from .registration import ENV_ID
-from .rendering import check_render_every, render_fps_of
+from .rendering import PumaRenderer, check_render_every, render_fps_of
 from .simulator import (
     BatchedSimulator,
     EnvState,
@@ -277,8 +277,14 @@ class PumaImpedanceVectorEnv(ConfigParameters, VectorEnv):
         self._autoreset = np.zeros(n, dtype=bool)
         self._last_step: tuple[Any, ...] | None = None
         self._info_slices = [(name, OBS_INDEX[name]) for name in _VECTOR_NAMES]
-        self._renderers: dict[int, Any] = {}
-        self._pictures: dict[int, dict[str, Any] | None] = {}  # restored pictures, for renderers not built yet
+        frame_interval = self.render_every * self.config.dt
+        self.renderers = [
+            PumaRenderer(self.simulator.arm, self.config.trajectory, human=render_mode == "human" and i == 0,
+                         frame_interval=frame_interval)
+            for i in range(n)
+        ]  # fmt: skip
+        """One renderer per sub-env (:class:`~.rendering.PumaRenderer`; a figure is made at a sub-env's first
+        drawing)."""
         self._needs_reset = True
 
     arm: PumaArm = property(lambda self: self.simulator.arm)  # type: ignore[assignment]
@@ -438,7 +444,7 @@ class PumaImpedanceVectorEnv(ConfigParameters, VectorEnv):
         rows = np.flatnonzero(mask)
         self.simulator.reset(rows, [seeds[i] for i in rows.tolist()])
         for i in rows.tolist():
-            self._set_picture(i, None)  # (a new trail)
+            self.renderers[i].clear_trail()
         self._autoreset[rows] = False
         self._needs_reset = False
         self._last_step = None
@@ -626,7 +632,7 @@ class PumaImpedanceVectorEnv(ConfigParameters, VectorEnv):
             self._check_ended_allowed(np.array([ended]), "set_state(state, index)")
             self.simulator.set_state(i, state)
             self._autoreset[i] = ended
-            self._set_picture(i, state.picture)
+            self.renderers[i].set_picture_state(state.picture)
             return
         if not isinstance(state, VectorEnvState):
             raise ValueError(f"set_state(state) takes a VectorEnvState (from get_state()), got {type(state).__name__}")
@@ -637,7 +643,7 @@ class PumaImpedanceVectorEnv(ConfigParameters, VectorEnv):
         self._check_ended_allowed(np.asarray(state.autoreset), "set_state(state)")
         for i, sub in enumerate(state.envs):
             self.simulator.set_state(i, sub)
-            self._set_picture(i, sub.picture)
+            self.renderers[i].set_picture_state(sub.picture)
         self._autoreset[:] = state.autoreset
         self._needs_reset = False
         self._last_step = None
@@ -654,16 +660,8 @@ class PumaImpedanceVectorEnv(ConfigParameters, VectorEnv):
     def _sub_state(self, i: int) -> EnvState:
         """Sub-env ``i``'s snapshot, with whether its episode ended at the last step (a pending autoreset) and its
         picture's state."""
-        renderer = self._renderers.get(i)
-        picture = renderer.picture_state() if renderer is not None else self._pictures.get(i)
+        picture = self.renderers[i].picture_state()
         return replace(self.simulator.get_state(i), ended=bool(self._autoreset[i]), picture=picture)
-
-    def _set_picture(self, i: int, picture: dict[str, Any] | None) -> None:
-        """Sub-env ``i``'s picture continues from ``picture`` (kept for its renderer if not built yet)."""
-        if i in self._renderers:
-            self._renderers[i].set_picture_state(picture)
-        else:
-            self._pictures[i] = picture
 
     def _check_index(self, index: Any) -> int:
         if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not 0 <= index < self.num_envs:
@@ -698,21 +696,13 @@ class PumaImpedanceVectorEnv(ConfigParameters, VectorEnv):
         if self.render_mode is None:
             logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
             return None
-        from .rendering import PumaRenderer
-
         human = self.render_mode == "human"
         sim = self.simulator
         plant = sim.plant
         frames = []
         for i in [0] if human else range(self.num_envs):
-            renderer = self._renderers.get(i)
-            if renderer is None:
-                renderer = self._renderers[i] = PumaRenderer(
-                    sim.arm, self.config.trajectory, human=human, frame_interval=self.render_every * self.config.dt
-                )
-                renderer.set_picture_state(self._pictures.pop(i, None))
             frames.append(
-                renderer.draw(
+                self.renderers[i].draw(
                     plant.q[i], plant.kinematics.tip_position[i], float(plant.wall_position[i]),
                     float(plant.force[i]), float(sim.steps[i]) * self.config.dt,
                 )
@@ -721,9 +711,8 @@ class PumaImpedanceVectorEnv(ConfigParameters, VectorEnv):
 
     def close_extras(self, **kwargs: Any) -> None:
         """Close the renderers."""
-        for renderer in self._renderers.values():
+        for renderer in self.renderers:
             renderer.close()
-        self._renderers.clear()
 
     def __repr__(self) -> str:
         name = self.spec.id if self.spec is not None else "PumaImpedance-v0"

@@ -88,6 +88,29 @@ def test_set_state_and_copies_keep_the_pictures_schedule_and_render_every():
     env.close()
 
 
+def test_the_renderer_makes_its_figure_at_the_first_drawing_and_again_after_close():
+    """The env's renderer exists from construction (a snapshot's picture lands in it) but builds no figure until
+    it draws; ``close`` drops the figure, and a later ``render`` draws a fresh trail in a new one."""
+    env = gym.make(ENV_ID, render_mode="rgb_array").unwrapped
+    venv = PumaImpedanceVectorEnv(3, render_mode="rgb_array")
+    assert env.renderer.fig is None and all(r.fig is None for r in venv.renderers)
+    env.reset(seed=0)
+    first = env.render()
+    assert env.renderer.fig is not None
+    venv.reset(seed=0)
+    venv.set_state(env.get_state(), 1)  # a picture restored into a renderer that has not drawn yet
+    assert all(r.fig is None for r in venv.renderers)
+    assert np.array_equal(venv.render()[1], first)
+    for _ in range(100):
+        env.step(np.full(6, 30.0))
+    env.close()
+    assert env.renderer.fig is None and env.renderer.picture_state() is None
+    env.reset(seed=0)
+    assert np.array_equal(env.render(), first)
+    env.close()
+    venv.close()
+
+
 def test_vector_env_draws_each_sub_env_every_render_every_steps():
     env = PumaImpedanceVectorEnv(2, render_mode="rgb_array", render_every=4)
     env.reset(seed=0)
