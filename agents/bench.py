@@ -26,6 +26,7 @@ the measured ratios; they are figures, never assertions.
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import os
 import platform
@@ -458,12 +459,11 @@ def _machine() -> dict[str, Any]:
         info["load_average_1min"] = os.getloadavg()[0]
     except OSError:  # pragma: no cover - not on every platform
         pass
-    try:
-        import mujoco
-
-        info["mujoco"] = mujoco.__version__
-    except ImportError:
-        info["mujoco"] = None
+    for name in ("mujoco", "torch", "stable_baselines3"):  # (the peers' and the learner's versions, where installed)
+        try:
+            info[name] = importlib.import_module(name).__version__
+        except ImportError:
+            info[name] = None
     return info
 
 
