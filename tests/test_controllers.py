@@ -11,6 +11,7 @@ import gymnasium as gym
 from controllers import FourierSeriesImpedanceController, VoltageImpedanceController, make_controller
 from controllers.common import SecondOrderReference, TaskSpaceKinematics, lyapunov_solution
 from controllers.fourier import FourierSeriesEstimator, PeriodLayout
+from controllers.registry import CONTROLLERS
 from puma_impedance_env import OBS_INDEX
 from puma_impedance_env.arm import PumaArm
 from puma_impedance_env.evaluation import episode_metrics, run_episode
@@ -445,3 +446,150 @@ def test_voltage_law_matches_an_independent_derivation(batched):
         previous = current
         obs, *_ = env.step(got)
     assert checked > 50  # (the arm reaches the wall)
+
+
+# --- the basis at any length, each wrap alone, per-row restarts, the registered variants -------------
+@pytest.mark.parametrize("n_terms", [1, 2, 3, 4, 5, 6, 1000])
+def test_fourier_basis_of_any_length_single_and_batched(n_terms):
+    """``Z = [1, cos wt, sin wt, cos 2wt, sin 2wt, ...]`` truncated to ``n_terms`` (odd and even, up to the documented 1000),
+    written out term by term, from the batched and the one-row path alike; 1001 terms are refused."""
+    w = 1.3
+    est = FourierSeriesEstimator(n_terms, w, 1e-5, 0.0, np.eye(2), 1e-3)
+    times = np.array([0.0, 0.37, 2.9])
+    expected = np.zeros((3, n_terms))
+    for row, t in enumerate(times):
+        terms = [1.0]
+        k = 1
+        while len(terms) < n_terms:
+            terms += [np.cos(k * w * t), np.sin(k * w * t)]
+            k += 1
+        expected[row] = terms[:n_terms]
+    np.testing.assert_allclose(est.basis(times), expected, rtol=0, atol=1e-12)
+    for row, t in enumerate(times):
+        np.testing.assert_allclose(est.basis_one(float(t)), expected[row], rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match="n_terms"):
+        FourierSeriesEstimator(1001, w, 1e-5, 0.0, np.eye(2), 1e-3)
+
+
+def test_lyapunov_solution_is_exactly_symmetric():
+    """``P`` of (34) is symmetric: the increment of (31) reads ``P21``, the closed form of ``P`` gives ``P12``."""
+    for kp, kd, Q in ((8000.0, 80.0, None), (100.0, 5.0, [[2.0, 0.3], [0.3, 1.0]]), (4000.0, 50.0, None), (3.0, 0.7, None)):
+        P = lyapunov_solution(kp, kd, Q)
+        np.testing.assert_array_equal(P, P.T)
+
+
+@pytest.mark.parametrize("batched", [False, True])
+def test_fs_command_wraps_each_angle_difference_alone_each_way(batched):
+    """From one closed-loop state, x_d's angle j shifted by +-2 pi alone (only ``x_t - x`` leaves [-pi, pi]) or the reference
+    model's angle j shifted alone (only ``x - xr`` leaves it) changes neither the voltage nor the adaptation increment."""
+    env, controller, obs = _closed_loop("fs")
+    state = controller.get_state()
+
+    def period(o, s):
+        rows = 2 if batched else 1
+        controller.set_state({k: (np.concatenate([v] * rows) if k != "batch" else rows) for k, v in s.items()})
+        voltage = controller.command(np.stack([o, o]))[1] if batched else controller.command(o)
+        return voltage, controller.get_state()["weights"][-1] - s["weights"][0]
+
+    voltage, increment = period(obs, state)
+    assert np.abs(increment).max() > 0
+    for j in (3, 4, 5):
+        for sign in (1.0, -1.0):
+            shifted_obs = obs.copy()
+            shifted_obs[OBS_INDEX["x_d"].start + j] += sign * 2 * np.pi
+            shifted_state = {k: np.array(v, copy=True) for k, v in state.items()}
+            shifted_state["reference_position"][0, j] += sign * 2 * np.pi
+            for o, s in ((shifted_obs, state), (obs, shifted_state)):
+                v, inc = period(o, s)
+                np.testing.assert_allclose(v, voltage, rtol=0, atol=1e-8)
+                np.testing.assert_allclose(inc, increment, rtol=1e-9, atol=1e-12)
+
+
+def test_batched_rows_restart_alone_on_time_zero_or_episode_start():
+    """One row of a batch restarts (at an observed time 0, or when ``episode_start`` says so) while the other continues:
+    the batch equals a fresh controller on the restarted row and a continuing one on the other; likewise one observation
+    with ``episode_start=[True]`` at a time past 0 equals a fresh controller's command."""
+    envs = [gym.make("PumaImpedance-v0", wall_position=0.5 + 0.04 * k) for k in range(2)]
+    batched = FourierSeriesImpedanceController(envs[0])
+    singles = [FourierSeriesImpedanceController(e) for e in envs]
+    obs = [e.reset(seed=k)[0] for k, e in enumerate(envs)]
+
+    def advance(episode_start=None, restart=()):
+        for k in restart:
+            singles[k] = FourierSeriesImpedanceController(envs[k])  # a fresh controller: its first call restarts
+        v = batched.command(np.stack(obs), episode_start)
+        for k in range(2):
+            np.testing.assert_allclose(v[k], singles[k].command(obs[k]), rtol=0, atol=1e-9)
+            obs[k] = envs[k].step(v[k].astype(np.float32))[0]
+
+    for _ in range(300):
+        advance()
+    obs[0] = envs[0].reset(seed=7)[0]  # row 0 at time 0, row 1 at 0.3 s
+    advance(restart=[0])
+    for _ in range(100):
+        advance()
+    assert obs[0][0] > 0 and obs[1][0] > 0
+    advance(episode_start=np.array([False, True]), restart=[1])
+    for _ in range(100):
+        advance()
+    # one observation: episode_start honoured at a time past 0
+    single, fresh = singles[0], FourierSeriesImpedanceController(envs[0])
+    continuing = single.command(obs[0])
+    restarted = single.command(obs[0], np.array([True]))
+    np.testing.assert_allclose(restarted, fresh.command(obs[0]), rtol=0, atol=1e-12)
+    assert np.abs(restarted - continuing).max() > 1e-3
+
+
+#: registered FS variant -> (feedforward, mapping, corrective) its name promises
+FS_VARIANTS = {
+    "fs": (False, "inverse", True),
+    "fs_no_corrective": (False, "inverse", False),
+    "fs_transpose": (False, "transpose", True),
+    "fs_ff": (True, "inverse", True),
+}
+
+
+#: each variant as registered, and two with an override of the argument their name fixes (the override wins)
+VARIANT_CASES = [(name, {}, promised) for name, promised in FS_VARIANTS.items()] + [
+    ("fs_no_corrective", {"corrective": True}, (False, "inverse", True)),
+    ("fs_transpose", {"mapping": "inverse"}, (False, "inverse", True)),
+]
+
+
+@pytest.mark.parametrize("name, overrides, promised", VARIANT_CASES)
+def test_registered_fs_variants_run_the_law_their_name_promises(name, overrides, promised):
+    """A closed-loop period of each registered FS variant (and of one with an override of its fixed argument, which wins)
+    against the independent derivation: ``J^-1`` or ``J^T`` of the task command, the FS weights adapted or left at 0."""
+    feedforward, mapping, corrective = promised
+    env, controller, obs = _closed_loop(name, **overrides)
+    state = controller.get_state()
+    assert controller.feedforward == feedforward  # (_expected_period reads it)
+    expected = _expected_period(controller, env, obs, state)
+    J = PumaArm().jacobian(obs[1:7])
+    v_task = J @ expected["voltage"]
+    voltage = controller.command(obs)
+    increment = controller.get_state()["weights"][0] - state["weights"][0]
+    if mapping == "inverse":
+        np.testing.assert_allclose(voltage, expected["voltage"], rtol=0, atol=1e-8)
+    else:
+        np.testing.assert_allclose(voltage, J.T @ v_task, rtol=1e-9, atol=1e-9)
+    if corrective:
+        np.testing.assert_allclose(increment, expected["increment"], rtol=1e-9, atol=1e-15)
+    else:
+        assert not state["weights"].any() and not increment.any()
+
+
+def test_registry_tracks_say_what_each_controller_follows():
+    """``tracks="target"`` exactly for the controllers that follow ``x_t`` itself: the FS variants whose reference model
+    (22) stays within a millimetre of ``x_t`` in closed loop (fs_ff: ``|x_t''|/Kp``) and the voltage law (9), which has no
+    reference model; the others' reference lags ``x_t`` by about ``(Kd/Kp)`` times the speed (6 mm)."""
+    assert CONTROLLERS["voltage"].tracks == "target"
+    assert set(CONTROLLERS) == {"voltage", *FS_VARIANTS}
+    for name in FS_VARIANTS:
+        env, controller, obs = _closed_loop(name)
+        state = controller.get_state()  # (the reference model advanced to t + dt)
+        x_d_next = env.unwrapped.trajectory.evaluate(obs[0] + controller.dt)[0]
+        x_t_next = x_d_next + state["impedance"][0, :6]
+        lag = np.linalg.norm((state["reference_position"][0] - x_t_next)[:3])
+        assert CONTROLLERS[name].tracks == ("target" if lag < 1e-3 else "reference"), (name, lag)
+        assert lag < 1e-3 or lag > 3e-3
