@@ -502,3 +502,92 @@ def test_batched_residual_policy_restarts_rows_on_their_own():
         np.testing.assert_allclose(action[1], s_action, rtol=0, atol=1e-9)
         obs, *_ = venv.step(action)
         s_obs, *_ = single_env.step(s_action)
+
+
+# --- the rail, the clip, restarts without episode_start, gSDE, metric summaries, held-out seeds -----
+def test_a_command_exactly_at_the_rail_is_not_saturated_and_actions_below_minus_one_are_clipped() -> None:
+    """The wrapper flags saturation as the bare env's amplifier does (only a request beyond the rail): a
+    base + scale * a landing exactly on +-v_max executes unchanged and is not flagged; an action below -1
+    counts as -1 (the residual is bounded on both sides)."""
+    base = ConstantBase(np.array([45.0, -45.0, 0.0, 0.0, 10.0, 0.0]))
+    env, rec = _wrapped(base, scale=15.0, action_repeat=1)
+    env.reset(seed=0)
+    a = np.array([1.0, -1.0, -3.0, -1.0, -7.0, 0.0], np.float32)
+    _, _, _, _, info = env.step(a)
+    expected = np.array([60.0, -60.0, -15.0, -15.0, -5.0, 0.0])  # by hand: 45 + 15, -45 - 15, 0 - 15, ..., 10 - 15
+    np.testing.assert_array_equal(rec.actions[-1], expected.astype(np.float32))
+    bare = gym.make(ENV_ID)
+    bare.reset(seed=0)
+    *_, bare_info = bare.step(expected.astype(np.float32))  # the amplifier's own verdict on the same request
+    np.testing.assert_array_equal(bare_info["saturated"], False)
+    np.testing.assert_array_equal(info["saturated"], bare_info["saturated"])
+    np.testing.assert_allclose(info["residual"], [15.0, -15.0, -15.0, -15.0, -15.0, 0.0])
+
+
+def test_residual_policy_without_episode_start_restarts_at_time_zero() -> None:
+    """Called without ``episode_start`` (as a plain 1 kHz controller), the policy starts a new episode when the
+    observation's time is 0: after a reset mid agent step it acts as a fresh policy does on the new episode."""
+    agent = ScriptedAgent(42)
+    env = gym.make(ENV_ID)
+    policy = ResidualPolicy(env, agent, "fs", action_repeat=3)
+    obs, _ = env.reset(seed=1)
+    for _ in range(5):  # (5 calls: mid agent step, the FS base's reference model moved)
+        obs, *_ = env.step(policy.predict(obs)[0])
+    fresh_env = gym.make(ENV_ID)
+    fresh = ResidualPolicy(fresh_env, agent, "fs", action_repeat=3)
+    obs, _ = env.reset(seed=2)
+    fresh_obs, _ = fresh_env.reset(seed=2)
+    for _ in range(7):
+        action, _ = policy.predict(obs)
+        expected, _ = fresh.predict(fresh_obs, episode_start=np.array([fresh_obs[0] == 0.0]))
+        np.testing.assert_array_equal(action, expected)
+        obs, *_ = env.step(action)
+        fresh_obs, *_ = fresh_env.step(expected)
+
+
+def test_agent_observation_clips_large_negative_entries() -> None:
+    env = gym.make(ENV_ID)
+    observer = AgentObservation(env)
+    obs, _ = env.reset(seed=0)
+    obs = obs.copy()
+    obs[env.unwrapped.obs_index["x_t"]][0] -= 1.0  # 1 m behind: -100 scaled
+    built = observer.build(obs, np.full(6, -600.0), np.zeros(6))  # base -10 v_max
+    assert built[observer.index["position_error"]][0] == -OBSERVATION_CLIP
+    np.testing.assert_array_equal(built[observer.index["base_voltage"]], -OBSERVATION_CLIP)
+
+
+def test_residual_sac_policy_passes_log_std_init_on_with_gsde() -> None:
+    import torch
+    from stable_baselines3 import SAC
+
+    from agents.policies import ResidualSACPolicy
+
+    torch.set_num_threads(1)
+    env = ResidualWrapper(gym.make(ENV_ID), "fs")
+    model = SAC(ResidualSACPolicy, env, seed=0, device="cpu", use_sde=True,
+                policy_kwargs={"log_std_init": -2.0, "net_arch": [16]})  # fmt: skip
+    assert torch.all(model.actor.log_std == -2.0)  # (SB3's own default would be -3)
+    action, _ = model.predict(np.zeros((3, 42), np.float32), deterministic=True)
+    np.testing.assert_array_equal(action, 0.0)
+
+
+def test_scalar_metrics_summarize_per_motor_lists_by_their_mean_and_max() -> None:
+    from agents.evaluation import scalar_metrics
+
+    out = scalar_metrics({"saturation_percent": [0.0, 50.0, 10.0, 0.0, 0.0, 6.0], "return": -3, "steps": 4000,
+                          "termination_reason": "", "first_contact_time": None, "flag": True})  # fmt: skip
+    assert out == {"saturation_percent_mean": 11.0, "saturation_percent_max": 50.0, "return": -3.0, "steps": 4000.0}
+
+
+def test_evaluation_episodes_run_on_the_held_out_seeds() -> None:
+    """Episode j of ``evaluate_episodes(..., seed=s)`` is the single-env episode reset with HELD_OUT_SEED + s + j."""
+    from agents.envs import HELD_OUT_SEED, make_env
+    from agents.evaluation import evaluate_episodes
+    from controllers.registry import make_controller
+
+    rows = evaluate_episodes(lambda env: make_controller("voltage", env), 2, 3, "randomized")
+    assert [r["seed"] for r in rows] == [HELD_OUT_SEED + 3, HELD_OUT_SEED + 4]
+    env = make_env(condition_kwargs("randomized"))
+    record = run_episode(env, make_controller("voltage", env), seed=HELD_OUT_SEED + 4)
+    assert rows[1]["return"] == pytest.approx(float(record.reward.sum()), rel=1e-6)
+    assert rows[0]["return"] != pytest.approx(rows[1]["return"], rel=1e-3)  # (the plants differ)

@@ -247,3 +247,46 @@ def test_stored_results_of_an_interrupted_run_are_reused_only_by_the_same_job_an
     assert compare.code_fingerprint() == store.fingerprint  # (deterministic)
     (tmp_path / f"{job.name}.pkl").write_bytes(b"cut short")
     assert store.load(job) is None
+
+
+# --- the roughness and smoothness verdicts, flat curves, curves point by point ----------------------
+def test_roughness_is_against_the_policy_s_own_base_and_twice_as_rough_is_still_smooth_enough():
+    """A residual agent on FS is judged against FS alone (not FS with feedforward) and "at most 2x as rough" includes
+    exactly 2x: mean |du| 0.125 V against FS's 0.0625 V (4x FS with feedforward's 0.03125 V; powers of two: exact)."""
+    strongest = _result("base:fs_ff", 0, _same([1.5e-3]), du=0.03125)
+    fs = _result("base:fs", 0, _same([3.0e-3]), du=0.0625)
+    runs = [_result("residual:fs:td3:nominal", s, _same([1.0e-3 + 1e-5 * s]), du=0.125) for s in range(3)]
+    rl = verdicts(summarize_results([strongest, fs, *runs]), {})["rl_beats_strongest_classical"]
+    assert rl["evidence"]["roughness_to_base"]["residual:fs:td3:nominal"] == {c: 2.0 for c in ("nominal", *HELD_OUT_CONDITIONS)}
+    assert rl["evidence"]["goal_met_by"] == ["residual:fs:td3:nominal"] and rl["answer"].startswith("yes")
+
+
+def test_a_smooth_variant_that_saturates_does_not_remove_the_chattering():
+    runs = [_result("residual:voltage:sac:nominal:smooth", s, _same([4e-3]), freq=3.0, sat=2.0) for s in range(3)]
+    smooth = verdicts(summarize_results(runs), {})["smoothness_removes_chattering"]
+    assert smooth["evidence"]["residual:voltage:sac:nominal:smooth"]["dominant_frequency_hz"] == 3.0
+    assert smooth["evidence"]["residual:voltage:sac:nominal:smooth"]["removes_chattering"] is False
+    assert smooth["answer"].startswith("no")
+
+
+def test_a_flat_learning_curve_has_no_gain():
+    steps = np.arange(0, 11) * 1000
+    assert compare._plateau(steps, np.full(11, -250.0)) == (None, "no gain")
+
+
+def test_learning_curves_mean_and_interval_over_seeds_point_by_point():
+    """Per evaluation point, the mean and Student-t half-width over the training seeds (SciPy's t), the curves cut
+    to the shortest seed's."""
+    returns = {0: [-900.0, -400.0, -300.0, -290.0], 1: [-800.0, -500.0, -250.0, -260.0], 2: [-950.0, -300.0, -320.0]}
+    results = [{"policy": "residual:fs:sac:nominal", "job": {"seed": s}, "name": f"s{s}",
+                "learning_curve": {"timesteps": [0, 100, 200, 300][: len(r)], "returns": r}} for s, r in returns.items()]  # fmt: skip
+    results.append({"policy": "base:fs", "job": {"seed": 0}, "name": "fs"})  # (no curve: not in the output)
+    curves = compare.learning_curves(results)
+    assert list(curves) == ["residual:fs:sac:nominal"]
+    curve = curves["residual:fs:sac:nominal"]
+    assert curve["timesteps"] == [0, 100, 200] and curve["seeds"] == 3
+    for i in range(3):
+        x = [returns[s][i] for s in returns]
+        assert curve["mean"][i] == pytest.approx(np.mean(x), rel=1e-12)
+        half = stats.t.ppf(0.975, 2) * np.std(x, ddof=1) / math.sqrt(3)
+        assert curve["ci95"][i] == pytest.approx(half, rel=1e-12)

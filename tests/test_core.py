@@ -385,3 +385,76 @@ def test_episode_metrics_on_records_with_known_answers():
     assert m["first_contact_time"] == t[1234]
     steps = np.abs(np.diff(record.voltage, axis=0))
     assert m["mean_voltage_step"] == pytest.approx(steps.sum() / steps.size, rel=1e-12)  # (mean over steps and motors)
+
+
+# --- the statistics next to their ends, the metrics' windows, the robustness summary ----------------
+def test_exact_binomial_interval_next_to_the_ends_and_summary_statistics() -> None:
+    """k = n - 1 and k = 1 (the intervals' ends are not pinned to 0 or 1 there): SciPy's exact interval; the summary
+    statistics against NumPy and SciPy's t (``None`` skipped)."""
+    from scipy.stats import binomtest, t
+
+    from puma_impedance_env.reporting import clopper_pearson, summary_statistics
+
+    for k, n in ((19, 20), (1, 20), (4, 5)):
+        ci = binomtest(k, n).proportion_ci(confidence_level=0.95, method="exact")
+        got = clopper_pearson(k, n)
+        assert got.low == pytest.approx(ci.low, rel=1e-9) and got.high == pytest.approx(ci.high, rel=1e-9) and got.high < 1.0
+    values = [3.0, None, -1.0, 2.0, 7.5]  # (the largest last, the smallest not first)
+    x = np.array([3.0, -1.0, 2.0, 7.5])
+    s = summary_statistics(values)
+    assert s["n"] == 4 and s["min"] == -1.0 and s["max"] == 7.5 and s["mean"] == pytest.approx(x.mean())
+    assert s["std"] == pytest.approx(x.std(ddof=1)) and s["ci95"] == pytest.approx(t.ppf(0.975, 3) * x.std(ddof=1) / 2.0)
+    one = summary_statistics([4.0])
+    assert one["std"] == 0.0 and math.isnan(one["ci95"]) and one["max"] == 4.0
+
+
+def test_episode_metrics_windows_and_angles():
+    """Which window each metric covers: the saturation share and the peak force over the whole episode, the dominant
+    frequency over t > 1 s (a large 50 Hz voltage before it, a 7 Hz one after); the orientation error wrapped
+    (3.1 against -3.1 rad is 2 pi - 6.2 apart) and kept out of the position error."""
+    from scipy.signal import periodogram
+
+    from puma_impedance_env.evaluation import episode_metrics
+
+    record = _synthetic_record()
+    t = record.time
+    record.saturated[:600, 2] = True  # the first 0.6 s only: 20 % of the 3 s
+    record.force[400:700] = 200.0  # an impact at 0.4-0.7 s, then a light contact
+    record.force[700:] = 10.0
+    record.voltage[:, 0] = np.where(t > 1.0, 2.0 * np.sin(2 * np.pi * 7.0 * t), 20.0 * np.sin(2 * np.pi * 50.0 * t))
+    record.x[:, 3] = 3.1
+    record.x_t[:, 3] = -3.1
+    m = episode_metrics(record, timing=False, reference=np.zeros_like(record.x))
+    assert m["saturation_percent"] == pytest.approx([0.0, 0.0, 20.0, 0.0, 0.0, 0.0], abs=1e-12)
+    assert m["peak_force"] == 200.0
+    freqs, power = periodogram(record.voltage[t > 1.0, 0], fs=1.0 / record.dt, detrend="constant")
+    assert m["dominant_frequency"][0] == freqs[np.argmax(power)] and m["dominant_frequency"][0] == pytest.approx(7.0, abs=0.5)
+    assert m["rms_orientation_error"] == pytest.approx(2 * math.pi - 6.2, rel=1e-9)
+    assert m["rms_error_target"] == 0.0 and m["rms_error_reference"] == 0.0
+
+
+def test_robustness_summary_percentiles_intervals_and_the_tracked_error():
+    """The robustness summary's percentiles (NumPy's linear ones over every episode), the failures' exact 95 %
+    intervals (SciPy's), and the error bound applied to the tracking error (an FS-with-feedforward-like column whose
+    ||x - xr|| is large by design but ||x - x_t||, what it tracks, is small)."""
+    from scipy.stats import binomtest
+
+    from controllers.experiments.robustness import PARAMETERS, summarize
+
+    rng = np.random.default_rng(7)
+    rows = []
+    for i in range(15):
+        row = {key: float(rng.uniform(0.5, 2.0)) for key, _ in PARAMETERS}
+        row.update(termination_reason="", max_saturation_percent=0.0, peak_force=float(rng.uniform(50.0, 200.0)),
+                   tracking_error=float(rng.uniform(1e-4, 2e-3)), rms_error_reference=1e-2)  # fmt: skip
+        rows.append(row)
+    out = summarize(rows, force_bound=150.0, error_bound=5e-3, bins=3)
+    force = np.array([r["peak_force"] for r in rows])
+    for q in (5, 50, 95, 99):
+        assert out["metrics"]["peak_force"][f"p{q}"] == pytest.approx(np.percentile(force, q), rel=1e-12)
+    assert out["failures"]["error_above"]["k"] == 0
+    k = int(np.sum(force > 150.0))
+    assert 0 < k < 15 and out["failures"]["force_above"]["k"] == k
+    exact = binomtest(k, 15).proportion_ci(confidence_level=0.95, method="exact")
+    assert out["failures"]["force_above"]["ci_low"] == pytest.approx(exact.low, rel=1e-9)
+    assert out["failures"]["force_above"]["ci_high"] == pytest.approx(exact.high, rel=1e-9)

@@ -12,7 +12,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
 
 from agents.residual import ResidualWrapper
 from agents.residual_vec import WRAPPER_INFO_KEYS, ResidualVecEnv
-from puma_impedance_env import ENV_ID
+from puma_impedance_env import ENV_ID, OBS_SIZE
 
 #: infos: the plants match to 1e-12 (the batched kinematics sum in another order); the force is k_e times it
 TOL = 1e-9
@@ -216,3 +216,30 @@ def test_a_termination_on_the_time_limit_step_is_not_a_truncation() -> None:
         if done_b[0]:
             break
     assert done_a[0] and done_b[0] and infos_b[0]["TimeLimit.truncated"] is False and infos_a[0]["TimeLimit.truncated"] is False
+
+
+class _CountingBatchBase:
+    """A batch-capable base commanding a constant voltage; counts its calls and the rows it restarts."""
+
+    def __init__(self, n: int) -> None:
+        self.n, self.calls, self.starts = n, 0, []
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        assert np.shape(observation) == (self.n, OBS_SIZE)
+        self.calls += 1
+        self.starts.append(np.asarray(episode_start, dtype=bool).copy())
+        return np.full((self.n, 6), 2.0, np.float32), state
+
+
+def test_the_base_is_called_once_per_env_step_and_never_after_every_env_ended() -> None:
+    """The module contract (one base call per env step, none otherwise): every env ends at env step 4 of an agent
+    step of 10, so the batch's base is called 4 times in it (not 10), then restarts every row after the reset."""
+    base = _CountingBatchBase(2)
+    env = ResidualVecEnv(2, base=base, action_repeat=10, seed=0, max_episode_steps=4)
+    env.reset()
+    _, _, done, infos = env.step(np.zeros((2, 6), np.float32))
+    assert done.tolist() == [True, True] and [i["env_steps"] for i in infos] == [4, 4]
+    assert base.calls == 4
+    assert [s.tolist() for s in base.starts] == [[True, True]] + [[False, False]] * 3
+    env.step(np.zeros((2, 6), np.float32))
+    assert base.calls == 8 and base.starts[4].tolist() == [True, True]
