@@ -11,7 +11,7 @@ paper models a pure spring).
 
 The law is :func:`wall_force` (one contact) and :func:`wall_force_batch` (N contacts,
 NumPy), side by side; the single and batched plants call them and
-``tests/test_contact.py`` holds them equal.
+``tests/test_core.py`` holds them equal.
 """
 
 from __future__ import annotations

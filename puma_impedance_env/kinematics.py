@@ -15,7 +15,7 @@ controllers' nominal models and the evaluation:
 
 Where a law has a scalar kernel (Python floats, for the single env's hot path) and a
 batched one (NumPy over N), the two stand side by side below and
-``tests/test_kinematics.py`` holds them equal.  SI units: m, rad, s.
+``tests/test_core.py`` holds them equal.  SI units: m, rad, s.
 """
 
 from __future__ import annotations
@@ -239,7 +239,7 @@ class BatchedKinematics:
     the rotation by ``q_j`` acts on the first two columns only, which are stored as
     one complex number per row, ``(c1 + i c0)``, so it is one complex multiplication
     by ``cos q_j + i sin q_j``.  The results equal Pinocchio's to rounding (about 1e-16
-    relative; ``tests/test_kinematics.py``).
+    relative; ``tests/test_core.py``).
 
     :param model: the Pinocchio model (only its joint placements are read).
     :param tip_placement: placement of the tip frame in the last joint's frame.

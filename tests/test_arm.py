@@ -145,3 +145,51 @@ def test_invalid_link_parameters_are_named():
         DHLink(0.0, 0.1, 0.0, 1.0, inertia=(0.1, -0.1, 0.1))
     with pytest.raises(ValueError, match="links"):
         PumaArm(links=PumaArm().links[:5])
+
+
+def test_torque_and_back_emf_constants_enter_separately(states):
+    """``Km != Kb``: the joint torque is ``Km / r Ia`` (the toolbox's ``accel`` with ``Km G Ia``) and the back-EMF
+    ``Kb / r q'`` in (3), each from its own field (the defaults have them equal)."""
+    from puma_impedance_env.contact import WallParameters
+    from puma_impedance_env.plant import ElectromechanicalPlant, PlantParameters
+
+    robot = _puma560(rigid=False)
+    for link in robot.links:
+        link.Tc = np.zeros(2)
+    nominal = MotorParameters()
+    motor = nominal.replace(Km=1.7 * nominal.Km, Kb=0.6 * nominal.Kb)
+    plant = ElectromechanicalPlant(PumaArm(), PlantParameters(motor=motor, wall=WallParameters(stiffness=0.0)), 1e-3)
+    G = np.abs([link.G for link in robot.links])
+    rng = np.random.default_rng(8)
+    for q, dq in states[:3]:
+        current, u = rng.uniform(-5.0, 5.0, 6), rng.uniform(-40.0, 40.0, 6)
+        rate = plant.derivative(np.concatenate([q, dq, current]), u)
+        np.testing.assert_allclose(rate[6:12], robot.accel(q, dq, motor.Km * G * current), rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(rate[12:], (u - motor.R * current - motor.Kb * G * dq) / motor.L, rtol=1e-12)
+
+
+def test_link_mass_scale_scales_each_links_mass_and_rotational_inertia(states):
+    """A plant's ``link_mass_scale`` is the arm built from the DH table with each link's mass and principal moments
+    scaled (the mass matrix, gravity and kinetic energy), plus the rotors' ``Jm / r^2``."""
+    from dataclasses import replace
+
+    import pinocchio as pin
+
+    from puma_impedance_env.arm import PUMA560_LINKS
+    from puma_impedance_env.plant import ElectromechanicalPlant, PlantParameters
+
+    scale = np.array([1.3, 0.7, 1.2, 0.8, 1.5, 0.6])
+    plant = ElectromechanicalPlant(PumaArm(), PlantParameters(link_mass_scale=scale), 1e-3)
+    links = tuple(replace(link, mass=s * link.mass, inertia=tuple(s * v for v in link.inertia))
+                  for link, s in zip(PUMA560_LINKS, scale))  # fmt: skip
+    scaled = PumaArm(links=links, from_urdf=False)
+    motor = MotorParameters()
+    armature = np.diag(motor.Jm / motor.r**2)
+    data = plant.model.createData()
+    for q, dq in states[:4]:
+        M = pin.crba(plant.model, data, q)
+        np.testing.assert_allclose(np.triu(M) + np.triu(M, 1).T, scaled.mass_matrix(q) + armature, rtol=1e-12, atol=1e-12)
+        gravity = pin.computeGeneralizedGravity(plant.model, data, q)
+        np.testing.assert_allclose(gravity, scaled.gravity_torque(q), rtol=1e-12, atol=1e-12)
+        expected = scaled.kinetic_energy(q, dq) + 0.5 * dq @ armature @ dq
+        assert plant.kinetic_energy(q, dq) == pytest.approx(expected, rel=1e-12)

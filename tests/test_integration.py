@@ -192,3 +192,106 @@ def test_reference_solver_stops_on_a_diverging_model(recorded_voltages):
     y0 = np.concatenate([PAPER_INITIAL_JOINT_POSITIONS, np.zeros(12)])
     with pytest.raises(RuntimeError, match="diverges"):
         reference_trajectory(plant, y0, recorded_voltages, DT, rtol=1e-10, atol=1e-12)
+
+
+def test_circuit_coefficients_are_the_integrals_of_their_definition_on_both_branches():
+    """``c1 = int_0^h exp(-a (h - s)) ds``, ``g = int_0^h exp(-a (h - s)) s ds`` (the response at ``h`` to a unit
+    ramp) and ``psi h = int_0^h (ramp response at t) dt``, by quadrature, on the closed forms and the series
+    (``a h < 1e-3``: the wrist circuits at many sub-steps)."""
+    from scipy.integrate import quad
+
+    h = 1e-3
+    R = np.array([0.9, 0.05, 2.0, 4e-3])
+    L = np.array([2e-3, 2e-3, 2.5, 10.0])  # a h = 0.45, 0.025 (closed forms); 8e-4, 4e-7 (series)
+    c = circuit_coefficients(R, L, h)
+    for i, a in enumerate(R / L):
+
+        def ramp_response(t: float, a: float = a) -> float:
+            return quad(lambda s: np.exp(-a * (t - s)) * s, 0.0, t, epsabs=0.0, epsrel=1e-13)[0]
+
+        c1 = quad(lambda s: np.exp(-a * (h - s)), 0.0, h, epsabs=0.0, epsrel=1e-13)[0]
+        g = ramp_response(h)
+        psi_h = quad(ramp_response, 0.0, h, epsabs=0.0, epsrel=1e-13)[0]
+        # (the closed form of psi loses digits to cancellation as a h falls towards the switch, about 1e-9 there)
+        rtol = 1e-12 if a * h < 1e-3 else 1e-9
+        got = [c["E"][i], c["c1"][i], c["g"][i], c["psi_h"][i], c["alpha"][i], c["beta"][i], c["psi"][i]]
+        np.testing.assert_allclose(got, [np.exp(-a * h), c1, g, psi_h, c1 / h, g / h, psi_h / h], rtol=rtol)
+
+
+def test_integrator_follows_dop853_with_distinct_torque_and_back_emf_constants(recorded_voltages):
+    """``Km != Kb``: the scheme's torque gain is ``Km / r`` and its back-EMF gain ``Kb / r`` (the defaults have them equal)."""
+    nominal = PlantParameters().motor
+    motor = nominal.replace(Km=1.5 * nominal.Km, Kb=0.7 * nominal.Kb)
+    plant = ElectromechanicalPlant(PumaArm(), PlantParameters(motor=motor), DT)
+    y0 = np.concatenate([PAPER_INITIAL_JOINT_POSITIONS, np.zeros(12)])
+    voltages = 0.5 * recorded_voltages[:250]  # (free motion)
+    ref = reference_trajectory(plant, y0, voltages, DT, rtol=1e-10, atol=1e-12)
+    fast = replay(plant, PAPER_INITIAL_JOINT_POSITIONS, voltages)
+    path = tip_positions(plant, ref)
+    assert np.linalg.norm(path[-1] - path[0]) > 0.05  # m: the arm moves
+    assert np.linalg.norm(tip_positions(plant, fast) - path, axis=1).max() < 1e-5
+    assert np.abs(fast[:, 12:] - ref[:, 12:]).max() < 0.05 * np.abs(ref[:, 12:]).max()
+
+
+def test_contact_substeps_start_within_the_margin_or_two_periods_of_travel():
+    """The rule's ``near``: ``x - x_e + CONTACT_MARGIN + 2 dt max(x', 0) >= 0``, in the single and the batched plant.
+
+    The wall stiffness makes the need 5 sub-steps (``S`` from Pinocchio's frame Jacobian and ``A_j = Jm / r^2``),
+    so 8 at the wall; the tip is put just inside or outside the margin, at rest, approaching or leaving at 1 m/s.
+    """
+    from puma_impedance_env.batched import BatchedPlant
+    from puma_impedance_env.contact import WallParameters
+    from puma_impedance_env.integration import CONTACT_MARGIN, CONTACT_PHASE
+
+    arm = PumaArm()
+    q = np.array(PAPER_INITIAL_JOINT_POSITIONS)
+    data = arm.model.createData()
+    jx = pin.computeFrameJacobian(arm.model, data, q, arm.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)[0]
+    x0 = data.oMf[arm.ee_frame_id].translation[0]
+    motor = PlantParameters().motor
+    S = float(np.sum(jx**2 * motor.r**2 / motor.Jm))
+    stiffness = (5.0 * CONTACT_PHASE / DT) ** 2 / S
+    cases = [  # (tip speed along x (m/s), penetration x - x_e (m), sub-steps)
+        (0.0, -0.5 * CONTACT_MARGIN, 8), (0.0, -2.0 * CONTACT_MARGIN, 1),
+        (1.0, -CONTACT_MARGIN - 1.5 * DT, 8), (1.0, -CONTACT_MARGIN - 2.5 * DT, 1),
+        (-1.0, -0.5 * CONTACT_MARGIN, 8), (-1.0, -2.0 * CONTACT_MARGIN, 1),
+    ]  # fmt: skip
+    for speed, penetration, expected in cases:
+        dq = jx * speed / (jx @ jx)
+        parameters = PlantParameters(wall=WallParameters(position=x0 - penetration, stiffness=stiffness))
+        single = ElectromechanicalPlant(arm, parameters, DT)
+        single.reset(q, dq)
+        assert abs(single.penetration - penetration) < 1e-12
+        assert single.contact_substeps() == expected, (speed, penetration)
+        batched = BatchedPlant(arm, parameters, DT, 1, 2)
+        batched.state[0] = q
+        batched.state[1] = dq
+        batched.update_contact(batched.q, batched.dq)
+        counts = batched.substep_counts()  # (None: every env the base count)
+        assert ([1, 1] if counts is None else counts.tolist()) == [expected] * 2, (speed, penetration)
+
+
+def test_contact_substeps_at_a_need_of_exactly_a_power_of_two():
+    """``n`` is the smallest power of two with ``(dt / n) sqrt(k_e S) / CONTACT_PHASE <= 1``: a need of exactly ``2^k``
+    takes ``2^k`` sub-steps, a need just above it ``2^(k+1)`` (at most ``MAX_CONTACT_SUBSTEPS``)."""
+    from puma_impedance_env.integration import CONTACT_PHASE, MAX_CONTACT_SUBSTEPS, contact_substeps, contact_substeps_batch
+
+    dt, S = 2.0**-10, 0.25
+    checked = 0
+    for k in range(1, 11):
+        stiffness = (2.0**k * CONTACT_PHASE / dt) ** 2 / S
+        for _ in range(50):  # (the stiffness nearest to it whose need is 2^k in floating point)
+            need = dt * (np.sqrt(stiffness * S) / CONTACT_PHASE)
+            if need == 2.0**k:
+                break
+            stiffness = np.nextafter(stiffness, np.inf if need < 2.0**k else -np.inf)
+        else:
+            continue
+        assert contact_substeps(1, 0.0, 0.0, S, float(stiffness), 0.0, dt) == 2**k
+        batch = contact_substeps_batch(1, np.zeros(1), np.zeros(1), np.full(1, S), np.full(1, stiffness), np.zeros(1), dt)
+        assert batch.tolist() == [2**k]
+        above = stiffness * (1.0 + 1e-12)
+        assert dt * np.sqrt(above * S) / CONTACT_PHASE > 2.0**k
+        assert contact_substeps(1, 0.0, 0.0, S, float(above), 0.0, dt) == min(2 ** (k + 1), MAX_CONTACT_SUBSTEPS)
+        checked += 1
+    assert checked >= 8, checked

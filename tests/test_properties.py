@@ -206,3 +206,55 @@ def test_vector_env_refuses_by_name_or_simulates_finite(kwargs: dict, voltages: 
         for i in np.flatnonzero(terminated):
             assert info["termination_reason"][i]
     venv.close()
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    motor=st.tuples(st.floats(0.5, 1.0), st.floats(1.0, 2.0)),
+    wall=st.tuples(st.floats(0.1, 1.0), st.floats(1.0, 5.0)),
+    offset=st.tuples(st.floats(-0.05, 0.0), st.floats(0.0, 0.05)),
+)
+def test_randomized_plant_is_the_documented_draws_applied_to_the_nominal(seed, motor, wall, offset) -> None:
+    """The seeding contract: ``Km = Kb`` (one factor on both), ``R``, ``L`` (six independent factors each), the link
+    masses, the wall stiffness (a factor) and the wall position (an offset added), drawn uniformly in this order."""
+    from puma_impedance_env.plant import PlantParameters
+
+    randomization = DomainRandomization(resistance=(0.6, 1.4), inductance=(0.8, 1.1), motor_constant=motor,
+                                        link_mass=(0.7, 1.3), wall_stiffness=wall, wall_position=offset)  # fmt: skip
+    nominal = PlantParameters()
+    drawn = randomization.sample(np.random.default_rng(seed), nominal)
+    twin = np.random.default_rng(seed)
+    k, R, L, mass = twin.uniform(*motor, 6), twin.uniform(0.6, 1.4, 6), twin.uniform(0.8, 1.1, 6), twin.uniform(0.7, 1.3, 6)
+    stiffness, position = twin.uniform(*wall), twin.uniform(*offset)
+    m = nominal.motor
+    for name, expected in (("Km", m.Km * k), ("Kb", m.Kb * k), ("R", m.R * R), ("L", m.L * L)):
+        np.testing.assert_allclose(getattr(drawn.motor, name), expected, rtol=1e-15, err_msg=name)
+    for name in ("Jm", "Bm", "r", "v_max"):
+        np.testing.assert_array_equal(getattr(drawn.motor, name), getattr(m, name))
+    np.testing.assert_allclose(drawn.link_mass_scale, mass, rtol=1e-15)
+    assert drawn.wall.stiffness == nominal.wall.stiffness * stiffness
+    assert drawn.wall.position == nominal.wall.position + position
+    assert drawn.wall.damping == nominal.wall.damping
+
+
+@settings(max_examples=60, deadline=None)
+@given(v=st.lists(st.floats(-1e4, 1e4), min_size=6, max_size=6), v_max=st.floats(0.01, 1e3))
+def test_amplifier_saturation_is_eq_4(v: list, v_max: float) -> None:
+    """``u = sat(v)``: ``v`` within ``[-v_max, v_max]``, ``+-v_max`` beyond, per motor."""
+    v = np.array(v)
+    u = MotorParameters(v_max=v_max).saturate(v)
+    inside = np.abs(v) <= v_max
+    np.testing.assert_array_equal(u[inside], v[inside])
+    np.testing.assert_array_equal(u[~inside], np.sign(v[~inside]) * v_max)
+
+
+def test_env_applies_the_motors_saturation() -> None:
+    env = PumaImpedanceEnv(motor={"v_max": 20.0})
+    env.reset(seed=0)
+    action = np.array([-50.0, -20.0, -5.0, 0.0, 19.9, 80.0])
+    info = env.step(action)[4]
+    np.testing.assert_array_equal(info["voltage"], [-20.0, -20.0, -5.0, 0.0, 19.9, 20.0])
+    np.testing.assert_array_equal(info["voltage"], env.motor.saturate(action))
+    np.testing.assert_array_equal(info["saturated"], [True, False, False, False, False, True])
+    env.close()
