@@ -152,8 +152,10 @@ def contact_substeps_batch(
 def circuit_coefficients(resistance: np.ndarray, inductance: np.ndarray, h: float) -> dict[str, np.ndarray]:
     """Exact coefficients of the armature circuit over a period ``h`` (s) (see the module doc).
 
-    For ``a h`` small the closed forms lose digits to cancellation; they are then
-    evaluated by their Taylor series.
+    For ``a h`` small the closed forms lose digits to cancellation; below ``a h = 1e-3``
+    they are evaluated by their Taylor series (to 1e-15 relative).  Just above the switch
+    the closed form of ``psi`` keeps about 1e-9 relative (``tests/test_integration.py``
+    checks both branches by quadrature), far below the scheme's own error per period.
     """
     a = np.asarray(resistance, dtype=float) / np.asarray(inductance, dtype=float)
     x = a * h
