@@ -29,11 +29,10 @@ import sys
 from typing import Any
 
 import gymnasium as gym
-import numpy as np
 
 from .config import EnvConfig
 
-__all__ = ["config_of", "num_envs_of"]
+__all__ = ["config_of"]
 
 #: wrappers that change the stepping (one controller period would not be one env period)
 _STEPPING = ("MaxAndSkipObservation", "RepeatAction", "FrameStackObservation", "AtariPreprocessing")
@@ -201,9 +200,3 @@ def config_of(env: Any) -> EnvConfig:
     if isinstance(env, gym.Env):
         return _check_single(env)
     raise ValueError(f"expected a PumaImpedance-v0 env (single, vector or SB3 VecEnv) or an EnvConfig, got {type(env).__name__}")
-
-
-def num_envs_of(env: Any) -> int | None:
-    """The number of sub-envs of a vector form (``None`` for a single env or a config)."""
-    n = getattr(env, "num_envs", None)
-    return int(n) if isinstance(n, (int, np.integer)) and not isinstance(env, gym.Env) else None

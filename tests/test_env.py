@@ -199,20 +199,6 @@ def test_divergence_terminates_with_a_reason_and_no_nan():
     np.testing.assert_array_equal(obs2[OBS_INDEX["q"]], obs[OBS_INDEX["q"]])
 
 
-def test_penetration_and_speed_bounds_terminate():
-    env = gym.make("PumaImpedance-v0", wall_position=0.25, max_penetration=0.1)
-    env.reset(seed=0)
-    _, _, terminated, _, info = env.step(np.zeros(6))
-    assert terminated and "penetration" in info["termination_reason"]
-    env = gym.make("PumaImpedance-v0", max_joint_velocity=0.05)
-    env.reset(seed=0)
-    for _ in range(200):
-        _, _, terminated, _, info = env.step(np.full(6, 60.0))
-        if terminated:
-            break
-    assert terminated and "speed" in info["termination_reason"]
-
-
 @pytest.mark.parametrize("joint", range(6))
 def test_speed_bound_counts_every_joint(joint):
     """The speed termination is on ``||q'||`` over all six joints: spinning any one motor alone trips it.
@@ -433,3 +419,121 @@ def test_human_rendering_runs_headless(monkeypatch):
     env.reset(seed=0)
     env.step(np.zeros(6))
     env.close()
+
+
+# --- termination reasons, a snapshot's ended flag and generator, reward weights changed at run time -
+def test_termination_reasons_name_the_bound_and_its_value():
+    """The penetration and speed reasons name the argument that bounds them and the value the env was made with."""
+    from puma_impedance_env import PumaImpedanceVectorEnv
+
+    for env in (gym.make("PumaImpedance-v0", wall_position=0.25, max_penetration=0.07),
+                PumaImpedanceVectorEnv(2, wall_position=0.25, max_penetration=0.07)):  # fmt: skip
+        env.reset(seed=0)
+        _, _, terminated, _, info = env.step(np.zeros(np.shape(env.action_space.sample())))
+        reason = np.atleast_1d(info["termination_reason"])[0]
+        assert np.all(terminated) and "penetration" in reason
+        assert "max_penetration" in reason and "0.07" in reason, reason
+    env = gym.make("PumaImpedance-v0", max_joint_velocity=0.05)
+    env.reset(seed=0)
+    for _ in range(200):
+        _, _, terminated, _, info = env.step(np.full(6, 60.0))
+        if terminated:
+            break
+    reason = info["termination_reason"]
+    assert terminated and "speed" in reason and "max_joint_velocity" in reason and "0.05" in reason, reason
+
+
+def test_a_snapshots_ended_flag_is_the_steps_terminated_flag_and_a_reset_clears_it():
+    """EnvState.ended: the episode ended (terminated) at the step that led to the snapshot, whatever the kind of
+    termination (a non-finite state too), and not after the next reset; a vector sub-env set from the snapshot after
+    that reset steps on instead of being reset."""
+    from puma_impedance_env import PumaImpedanceVectorEnv
+
+    env = gym.make("PumaImpedance-v0")
+    env.reset(seed=0)
+    env.step(np.zeros(6))
+    assert not env.unwrapped.get_state().ended
+    plant = env.unwrapped.plant
+    step = plant.integrator.step
+
+    def diverge(u):
+        plant.state[3] = np.nan
+
+    plant.integrator.step = diverge
+    *_, terminated, _, info = env.step(np.zeros(6))
+    plant.integrator.step = step
+    assert terminated and info["termination_reason"].startswith("non-finite state")
+    assert env.unwrapped.get_state().ended
+    env.reset(seed=0)
+    assert not env.unwrapped.get_state().ended
+    wall = gym.make("PumaImpedance-v0", wall_position=0.25)  # a penetration beyond max_penetration at once
+    wall.reset(seed=0)
+    assert wall.step(np.zeros(6))[2] and wall.unwrapped.get_state().ended
+    wall.reset(seed=0)
+    snapshot = wall.unwrapped.get_state()
+    assert not snapshot.ended
+    for mode in ("NextStep", "SameStep", "Disabled"):
+        venv = PumaImpedanceVectorEnv(2, wall_position=0.25, autoreset_mode=mode)
+        venv.reset(seed=5)
+        venv.set_state(snapshot, 0)  # (refused under SameStep, and never stepped under Disabled, if ended)
+        obs, reward, terminated, _, _ = venv.step(np.zeros((2, 6)))
+        assert terminated[0] and reward[0] != 0.0, mode  # stepped (into the wall), not reset
+
+
+def test_a_restored_generator_is_the_originals_even_after_draws_from_outside_the_env():
+    """set_state puts np_random at the snapshot's state, also when code outside the env drew from the env's generator
+    (the measurement-noise stream, which set_state restores from the same generator, must not stand in for it)."""
+    from puma_impedance_env import PumaImpedanceVectorEnv
+
+    env = gym.make("PumaImpedance-v0", sensor_noise=True)
+    env.reset(seed=3)
+    for _ in range(3):
+        env.step(np.full(6, 5.0))
+    env.unwrapped.np_random.standard_normal(5)  # e.g. an exploration scheme sharing the env's generator
+    snapshot = puma_impedance_env.get_state(env)
+    expected = env.unwrapped.np_random.random(4)
+    fresh = gym.make("PumaImpedance-v0", sensor_noise=True)
+    puma_impedance_env.set_state(fresh, snapshot)
+    np.testing.assert_array_equal(fresh.unwrapped.np_random.random(4), expected)
+    venv = PumaImpedanceVectorEnv(2, sensor_noise=True)
+    venv.reset(seed=0)
+    venv.set_state(snapshot, 1)
+    np.testing.assert_array_equal(venv.np_random[1].random(4), expected)
+
+
+def test_a_snapshot_of_unknown_seed_restores_np_random_seed_minus_one_and_keeps_the_generator():
+    """Gymnasium's np_random_seed is -1 for a generator whose seed is unknown; reading it must not replace the
+    restored generator (Gymnasium draws a new one when the seed is None)."""
+    from dataclasses import replace
+
+    env = gym.make("PumaImpedance-v0", sensor_noise=True)
+    env.reset(seed=4)
+    env.step(np.full(6, 5.0))
+    snapshot = replace(env.unwrapped.get_state(), rng_seed=None)
+    fresh = puma_impedance_env.PumaImpedanceEnv(sensor_noise=True)
+    fresh.set_state(snapshot)
+    assert fresh.np_random_seed == -1
+    for _ in range(5):
+        a, b = fresh.step(np.full(6, 7.0)), env.step(np.full(6, 7.0))
+        np.testing.assert_array_equal(a[0], b[0])
+    np.testing.assert_array_equal(fresh.np_random.random(3), env.unwrapped.np_random.random(3))
+
+
+def test_reward_weights_given_as_overrides_keep_the_other_current_weights():
+    """Two dicts of overrides in a row: the second keeps what the first set; the reward is then -w_p ||p - p_t|| alone
+    (the module doc's formula with w_o = w_v = 0)."""
+    from puma_impedance_env import PumaImpedanceVectorEnv, RewardWeights
+
+    env = gym.make("PumaImpedance-v0")
+    env.reset(seed=0)
+    env.unwrapped.reward_weights = {"orientation": 0.0}
+    env.unwrapped.reward_weights = {"voltage": 0.0}
+    assert env.unwrapped.reward_weights == RewardWeights(orientation=0.0, voltage=0.0)
+    for _ in range(20):
+        _, reward, _, _, info = env.step(np.full(6, 30.0))
+    assert info["orientation_error"] > 1e-4 and info["voltage"].any()
+    assert reward == pytest.approx(-100.0 * info["position_error"], rel=1e-12)
+    venv = PumaImpedanceVectorEnv(2)
+    venv.set_attr("reward_weights", {"orientation": 0.0})
+    venv.set_attr("reward_weights", {"voltage": 0.0})
+    assert venv.reward_weights == RewardWeights(orientation=0.0, voltage=0.0)

@@ -114,3 +114,47 @@ def test_sub_envs_with_other_parameters_are_refused() -> None:
     venv = SyncVectorEnv([lambda: gym.make(ENV_ID), lambda: gym.make(ENV_ID, wall_stiffness=1e4)])
     with pytest.raises(ValueError, match="wall"):
         make_controller("fs", venv)
+
+
+# --- refusals of wrappers that are neither observation nor action wrappers -----------------------------
+class _WiderObservation(gym.Wrapper):
+    """A plain wrapper that declares another observation space (bounds the env does not have)."""
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        self.observation_space = gym.spaces.Box(-1e3, 1e3, env.observation_space.shape, np.float32)
+
+
+def _vec_wider(venv):
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    class _VecWiderObservation(VecEnvWrapper):
+        def __init__(self, venv) -> None:
+            space = gym.spaces.Box(-1e3, 1e3, venv.observation_space.shape, np.float32)
+            super().__init__(venv, observation_space=space)
+
+        def reset(self):
+            return self.venv.reset()
+
+        def step_wait(self):
+            return self.venv.step_wait()
+
+    return _VecWiderObservation(venv)
+
+
+@pytest.mark.parametrize(
+    "make, name",
+    [
+        (lambda: gym.wrappers.RepeatAction(gym.make(ENV_ID), 2), "RepeatAction"),  # (same spaces: refused by name)
+        (lambda: _WiderObservation(gym.make(ENV_ID)), "_WiderObservation"),
+        (lambda: _vec_wider(PumaSB3VecEnv(2)), "_VecWiderObservation"),
+        (lambda: _vec_wider(DummyVecEnv([lambda: gym.make(ENV_ID)] * 2)), "_VecWiderObservation"),
+    ],
+)
+def test_wrappers_that_step_otherwise_or_declare_other_spaces_are_refused_by_name(make, name: str) -> None:
+    env = make()
+    assert env.observation_space.shape == (67,)
+    with pytest.raises(ValueError, match=name):
+        config_of(env)
+    with pytest.raises(ValueError, match=name):
+        make_controller("fs", env)

@@ -507,3 +507,53 @@ def test_an_unknown_keyword_is_a_value_error_naming_it() -> None:
         gym.make("PumaImpedance-v0", bogus=1)
     with pytest.raises(ValueError, match=r"unknown env argument\(s\) \['bogus'\]"):
         PumaImpedanceVectorEnv(2, bogus=1)
+
+
+# --- actions at the edges of the rule; flags and per-axis values refuse what is not their type ---------
+@pytest.mark.parametrize("vector", [False, True])
+def test_huge_finite_voltages_are_saturated_and_boolean_actions_are_volts(vector) -> None:
+    """Finite voltages of any size are saturated at the rail (only NaN and inf are refused), also where their sum
+    overflows; bool actions are real numbers (True: 1 V).  Each is stepped as the equal voltages on a fresh env."""
+    shape = (2, 6) if vector else (6,)
+    cases = [
+        (np.full(shape, 1e308), np.full(shape, 60.0)),
+        (
+            np.resize([1e308, 1e308, -2.0, 0.0, -1e308, 1e300], shape),
+            np.resize([60.0, 60.0, -2.0, 0.0, -60.0, 60.0], shape),
+        ),
+        (np.resize([True, False, True, True, False, False], shape), np.resize([1.0, 0.0, 1.0, 1.0, 0.0, 0.0], shape)),
+    ]
+    for action, volts in cases:
+        env, reference = [PumaImpedanceVectorEnv(2) if vector else gym.make("PumaImpedance-v0") for _ in range(2)]
+        env.reset(seed=0)
+        reference.reset(seed=0)
+        obs, reward, _, _, info = env.step(action)
+        obs_ref, reward_ref, _, _, info_ref = reference.step(volts)
+        np.testing.assert_array_equal(info["voltage"], volts)
+        np.testing.assert_array_equal(obs, obs_ref)
+        np.testing.assert_array_equal(reward, reward_ref)
+
+
+def test_flags_and_per_axis_values_refuse_integers_and_booleans_by_name() -> None:
+    for kwargs, name in (
+        ({"track_energy": 1}, "track_energy"),
+        ({"track_energy": 0}, "track_energy"),
+        ({"target_impedance": {"stiffness": True}}, "target_impedance.stiffness"),
+        ({"target_impedance": {"damping": np.bool_(True)}}, "target_impedance.damping"),
+        ({"motor": {"R": True}}, "motor.R"),
+    ):
+        message = _refused(kwargs, name)
+        assert "got" in message, message
+    assert EnvConfig.from_kwargs(track_energy=np.bool_(True)).track_energy is True
+
+
+def test_a_signal_reason_names_every_signal_beyond_the_float32_range() -> None:
+    """Finite values beyond float32's range (3.4e38) in two signals: the reason names both, not only the largest."""
+    from puma_impedance_env.core import OBS_SIZE, REWARD_TERMS, nonfinite_signal_reason
+
+    signals = np.zeros(OBS_SIZE)
+    signals[OBS_INDEX["x"].start] = 1e39
+    signals[OBS_INDEX["dx"].start + 2] = -5e38
+    reason = nonfinite_signal_reason(signals, dict.fromkeys(REWARD_TERMS, 0.0))
+    named = reason.split(": ", 1)[1].split(" (")[0].split(", ")
+    assert named == ["x", "dx"], reason

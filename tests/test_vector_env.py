@@ -609,3 +609,173 @@ def test_sb3_adaptor_interface_and_short_ppo_run():
     _, _, dones, infos = checked.step(np.zeros((4, 6), dtype=np.float32))
     assert obs.shape == (4, OBS_SIZE) and infos[0] == {"TimeLimit.truncated": False}
     env.close()
+
+
+# --- sub-env snapshots: the last applied voltage, the seed, the time limit; step_info after set_state -----
+def test_a_sub_envs_snapshot_carries_the_voltage_it_applied_last():
+    """EnvState.voltage is the last step's applied voltage; a single env set from the snapshot takes its
+    voltage-rate term from it: -w_r mean|u(k) - u(k-1)| / v_max (the module doc's formula), as the sub-env does."""
+    from puma_impedance_env import set_state
+
+    kwargs = dict(reward_weights={"voltage_rate": 5.0})
+    venv = PumaImpedanceVectorEnv(2, **kwargs)
+    venv.reset(seed=0)
+    venv.step(np.full((2, 6), 10.0))
+    last = np.array([[20.0, -15.0, 5.0, 0.0, 30.0, -40.0], [-25.0, 12.0, 0.0, 7.0, -3.0, 45.0]])
+    info = venv.step(last)[4]
+    snapshot = venv.get_state(1)
+    np.testing.assert_array_equal(snapshot.voltage, info["voltage"][1])
+    np.testing.assert_array_equal(snapshot.voltage, last[1])
+    single = gym.make(ENV_ID, **kwargs)
+    set_state(single, snapshot)
+    u = np.full(6, -20.0)
+    _, reward_single, _, _, info_single = single.step(u)
+    _, reward_vec, _, _, info_vec = venv.step(np.stack([u, u]))
+    expected = -5.0 * np.abs(u - last[1]).mean() / 60.0
+    assert info_single["reward_voltage_rate"] == pytest.approx(expected, rel=1e-12)
+    assert info_vec["reward_voltage_rate"][1] == pytest.approx(expected, rel=1e-12)
+    assert reward_single == pytest.approx(reward_vec[1], rel=1e-12)
+
+
+def test_a_sub_env_set_from_a_snapshot_reports_its_seed_as_a_single_env_does():
+    from puma_impedance_env import set_state
+
+    single = gym.make(ENV_ID)
+    single.reset(seed=7)
+    single.step(np.zeros(6))
+    snapshot = single.unwrapped.get_state()
+    venv = PumaImpedanceVectorEnv(2)
+    venv.reset(seed=100)
+    venv.set_state(snapshot, 1)
+    other = gym.make(ENV_ID)
+    other.reset(seed=1)
+    set_state(other, snapshot)
+    assert venv.np_random_seed == (100, other.unwrapped.np_random_seed) == (100, 7)
+    assert venv.get_attr("np_random_seed") == (100, 7) and venv.get_state(1).rng_seed == 7
+    copy = PumaImpedanceVectorEnv(2)
+    copy.reset(seed=0)
+    copy.set_state(venv.get_state())
+    assert copy.np_random_seed == (100, 7)
+
+
+def test_a_single_envs_snapshot_at_its_time_limit_is_autoreset_in_a_sub_env():
+    """A snapshot of a single env at its TimeLimit's last step (truncated, not terminated) makes a NEXT_STEP sub-env
+    reset at its next step, as a sub-env that ran those steps itself does."""
+    from puma_impedance_env import get_state
+
+    limit = 5
+    single = gym.make(ENV_ID, max_episode_steps=limit)
+    single.reset(seed=2)
+    ran = PumaImpedanceVectorEnv(2, max_episode_steps=limit)
+    ran.reset(seed=2)  # sub-env 0 gets seed 2
+    for _ in range(limit):
+        truncated_single = single.step(np.full(6, 5.0))[3]
+        truncated_ran = ran.step(np.full((2, 6), 5.0))[3]
+    assert truncated_single and truncated_ran.all()
+    snapshot = get_state(single)
+    assert snapshot.steps == limit and not snapshot.ended
+    target = PumaImpedanceVectorEnv(2, max_episode_steps=limit)
+    target.reset(seed=9)
+    target.set_state(snapshot, 0)
+    obs_ran, reward_ran, terminated_ran, truncated_ran, _ = ran.step(np.full((2, 6), 5.0))
+    obs, reward, terminated, truncated, _ = target.step(np.full((2, 6), 5.0))
+    np.testing.assert_array_equal(obs[0], obs_ran[0])
+    assert obs[0, 0] == 0.0 and reward[0] == reward_ran[0] == 0.0 and not terminated[0] and not truncated[0]
+    assert target.elapsed_steps[0] == ran.elapsed_steps[0] == 0
+    disabled = PumaImpedanceVectorEnv(2, max_episode_steps=limit, autoreset_mode="Disabled")
+    disabled.reset(seed=9)
+    disabled.set_state(snapshot, 0)
+    with pytest.raises(RuntimeError, match="DISABLED"):
+        disabled.step(np.zeros((2, 6)))
+
+
+def test_step_info_after_set_state_is_refused_as_after_a_reset():
+    """A whole-env set_state starts from the snapshot: step_info() has no step to report (not the one before)."""
+    venv = PumaImpedanceVectorEnv(2)
+    venv.reset(seed=0)
+    with pytest.raises(RuntimeError, match="no step since"):
+        venv.step_info()
+    venv.step(np.zeros((2, 6)))
+    assert venv.step_info()["voltage"].shape == (2, 6)
+    venv.set_state(venv.get_state())
+    with pytest.raises(RuntimeError, match="no step since"):
+        venv.step_info()
+
+
+# --- Stable-Baselines3 adaptor: DummyVecEnv's conventions at the edges ---------------------------------
+def test_sb3_adaptor_terminated_on_the_limits_step_and_new_episodes_reset_infos_as_dummy_vec_env():
+    """A termination on the time limit's step is not a truncation (TimeLimit.truncated False, as DummyVecEnv says),
+    and reset_infos hold each new episode's reset info (its randomized plant)."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    kwargs = dict(randomization=True, wall_position=0.25)  # a penetration beyond max_penetration at the first step
+    ours = PumaSB3VecEnv(2, seed=3, max_episode_steps=1, **kwargs)
+    dummy = DummyVecEnv([lambda: gym.make(ENV_ID, max_episode_steps=1, **kwargs) for _ in range(2)])
+    dummy.seed(3)
+    ours.reset()
+    dummy.reset()
+    plants = []
+    for _ in range(3):
+        obs_a, _, done_a, infos_a = ours.step(np.zeros((2, 6), dtype=np.float32))
+        obs_b, _, done_b, infos_b = dummy.step(np.zeros((2, 6), dtype=np.float32))
+        assert done_a.all() and done_b.all()
+        np.testing.assert_allclose(obs_a, obs_b, rtol=1e-6, atol=1e-6)
+        for i in range(2):
+            assert infos_b[i]["TimeLimit.truncated"] is False
+            assert infos_a[i]["TimeLimit.truncated"] is False
+            np.testing.assert_equal(ours.reset_infos[i]["plant_parameters"], dummy.reset_infos[i]["plant_parameters"])
+            np.testing.assert_allclose(ours.reset_infos[i]["f_ext"], dummy.reset_infos[i]["f_ext"], rtol=1e-9)
+        plants.append(ours.reset_infos[0]["plant_parameters"]["wall"]["position"])
+    assert len(set(plants)) == 3  # a new plant every episode
+
+
+def test_sb3_adaptor_seeds_only_the_next_reset_as_dummy_vec_env():
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    ours = PumaSB3VecEnv(2, randomization=True)
+    dummy = DummyVecEnv([lambda: gym.make(ENV_ID, randomization=True) for _ in range(2)])
+    ours.seed(5)
+    dummy.seed(5)
+    for _ in range(2):
+        ours.reset()
+        dummy.reset()
+        for i in range(2):
+            np.testing.assert_equal(ours.reset_infos[i]["plant_parameters"], dummy.reset_infos[i]["plant_parameters"])
+    first = PumaSB3VecEnv(2, seed=5, randomization=True)
+    first.reset()  # the second reset above drew a new plant, not the seeded one again
+    assert first.reset_infos[0]["plant_parameters"]["wall"] != ours.reset_infos[0]["plant_parameters"]["wall"]
+
+
+def test_sb3_adaptor_is_time_limit_wrapped_only_with_a_limit_as_dummy_vec_env():
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from puma_impedance_env import PumaImpedanceEnv
+
+    for ours, dummy in (
+        (PumaSB3VecEnv(2, max_episode_steps=None), DummyVecEnv([lambda: PumaImpedanceEnv()] * 2)),
+        (PumaSB3VecEnv(2), DummyVecEnv([lambda: gym.make(ENV_ID)] * 2)),
+    ):
+        expected = dummy.env_is_wrapped(gym.wrappers.TimeLimit)
+        assert ours.env_is_wrapped(gym.wrappers.TimeLimit) == expected == [expected[0]] * 2
+
+
+def test_sb3_adaptor_set_state_on_several_indices_sets_each_as_dummy_vec_env():
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    ours = PumaSB3VecEnv(3, seed=0)
+    dummy = DummyVecEnv([lambda: gym.make(ENV_ID) for _ in range(3)])
+    dummy.seed(0)
+    for venv in (ours, dummy):
+        venv.reset()
+        for _ in range(4):
+            venv.step(np.full((3, 6), 5.0, dtype=np.float32))
+    single = gym.make(ENV_ID)
+    single.reset(seed=11)
+    single.step(np.full(6, -8.0))
+    snapshot = single.unwrapped.get_state()
+    for venv in (ours, dummy):
+        assert venv.env_method("set_state", snapshot, indices=[0, 2]) == [None, None]
+        assert [s.steps for s in venv.env_method("get_state")] == [1, 4, 1]
+    obs_a = ours.step(np.full((3, 6), 3.0, dtype=np.float32))[0]
+    obs_b = dummy.step(np.full((3, 6), 3.0, dtype=np.float32))[0]
+    np.testing.assert_allclose(obs_a, obs_b, rtol=1e-6, atol=1e-6)
