@@ -215,3 +215,112 @@ def test_batched_training_envs_through_the_command(tmp_path, capsys) -> None:
     assert len(list((tmp_path / "dummy" / "monitor").glob("*.monitor.csv"))) == 2
     with pytest.raises(ValueError, match="vec_env"):
         TrainConfig(out=tmp_path, vec_env="threads")
+
+
+# --- what a run takes from its hyperparameter file and config (against the YAML read
+# --- by hand), the per-env division of the evaluation and checkpoint periods, an overwritten run's leftovers -------
+
+
+def _yaml_entry(algo: str) -> dict:
+    import yaml
+
+    from agents.hyperparams import HYPERPARAMS_DIR
+
+    return yaml.safe_load((HYPERPARAMS_DIR / f"{algo}.yml").read_text())["PumaImpedance-v0"]
+
+
+@pytest.mark.parametrize("algo", ALGORITHMS)
+def test_a_run_takes_its_own_algorithms_hyperparameters(tmp_path, algo: str) -> None:
+    """The plan of a run: the shipped file of its algorithm (not another's), the budget, wrapper and constructor keys
+    as the YAML gives them; ``--set`` replaces a key of the file; nothing is written."""
+    from agents.training import _plan
+
+    entry = _yaml_entry(algo)
+    wrapper = entry["env_wrapper"][0]["agents.ResidualWrapper"]
+    plan = _plan(TrainConfig(out=tmp_path / "run", algo=algo))
+    assert plan.timesteps == entry["n_timesteps"] and plan.n_envs == entry.get("n_envs", 1)
+    assert plan.wrapper_kwargs == {"base": "fs", "scale": wrapper["scale"], "action_repeat": wrapper["action_repeat"]}
+    for key in ("gamma", "batch_size", "learning_rate", "tau", "n_steps", "n_epochs", "gae_lambda", "max_grad_norm"):
+        if key in entry:
+            assert plan.algo_kwargs[key] == pytest.approx(entry[key]), key
+        else:
+            assert key not in plan.algo_kwargs, key
+    assert ("action_noise" in plan.algo_kwargs) == ("noise_type" in entry)
+    if "noise_std" in entry:
+        np.testing.assert_allclose(plan.algo_kwargs["action_noise"]._sigma, entry["noise_std"] * np.ones(6))
+    overridden = _plan(TrainConfig(out=tmp_path / "run", algo=algo, overrides={"gamma": 0.9}, timesteps=77))
+    assert overridden.algo_kwargs["gamma"] == 0.9 and overridden.timesteps == 77
+    assert not (tmp_path / "run").exists()
+
+
+def test_a_runs_plan_follows_its_config(tmp_path) -> None:
+    """Pure RL takes the whole voltage range (no file scale), an explicit scale and action repeat win, the smoothness
+    weight reaches the reward (and 0 leaves it alone), randomize trains on the randomized condition, and a file
+    without an action repeat gets the documented 10."""
+    from agents.envs import condition_kwargs
+    from agents.training import _plan
+
+    assert "scale" not in _plan(TrainConfig(out=tmp_path, base="none")).wrapper_kwargs
+    plan = _plan(TrainConfig(out=tmp_path, base="none", scale=7.5, action_repeat=4, voltage_rate=0.5))
+    assert plan.wrapper_kwargs == {"base": "none", "scale": 7.5, "action_repeat": 4}
+    assert plan.env_kwargs == {"reward_weights": {"voltage_rate": 0.5}}
+    assert _plan(TrainConfig(out=tmp_path)).env_kwargs == condition_kwargs("nominal") == {}
+    assert _plan(TrainConfig(out=tmp_path, randomize=True)).env_kwargs == {"randomization": True, "sensor_noise": True}
+    bare = tmp_path / "bare.yml"
+    bare.write_text("PumaImpedance-v0:\n  n_timesteps: 100\n  policy: MlpPolicy\n  gamma: 0.9\n")
+    plan = _plan(TrainConfig(out=tmp_path, hyperparams=bare))
+    assert plan.wrapper_kwargs == {"base": "fs", "action_repeat": 10} and plan.timesteps == 100
+    assert plan.algo_kwargs == {"gamma": 0.9}
+
+
+def test_periods_count_agent_steps_over_all_envs_and_overwrite_leaves_only_the_new_run(tmp_path) -> None:
+    """With two training envs, --eval-freq and --checkpoint-freq still count agent steps (both envs'): evaluations at
+    0, 20, 40 and checkpoints at 20 and 40 steps; an overwritten previous run leaves nothing behind (not even the
+    folder it was set aside in)."""
+    out = tmp_path / "run"
+    (out / "checkpoints").mkdir(parents=True)
+    (out / "checkpoints" / "model_999_steps.zip").write_bytes(b"old")
+    (out / "run.json").write_text(json.dumps({"base": "voltage"}))
+    (out / "model.zip").write_bytes(b"the old model")
+    result = train(TrainConfig(out=out, algo="sac", timesteps=40, n_envs=2, eval_freq=20, checkpoint_freq=20,
+                               progress_bar=False, overwrite=True,
+                               overrides={"learning_starts": 10, "buffer_size": 1000, "batch_size": 16}))  # fmt: skip
+    np.testing.assert_array_equal(result.eval_timesteps, [0, 20, 40])
+    assert sorted(p.name for p in (out / "checkpoints").iterdir()) == ["model_20_steps.zip", "model_40_steps.zip"]
+    assert sorted(p.name for p in out.iterdir()) == ["best", "checkpoints", "eval", "model.zip", "monitor", "run.json"]
+    record = json.loads((out / "run.json").read_text())
+    assert record["status"] == "complete" and record["timesteps"] == 40 and record["n_envs"] == 2
+    assert (out / "model.zip").read_bytes() != b"the old model"
+
+
+def test_hyperparameter_ranges_at_their_ends_and_the_zoo_forms() -> None:
+    """Each range's ends as its message states them ("(0, 1]" refuses 0 and takes 1), -1 gradient steps (SB3's "as
+    many as steps"), a ``lin_`` schedule linear over the whole training, the RL Zoo's noise types and default std."""
+    from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
+
+    from agents.hyperparams import ZooHyperparams, check_hyperparameters
+
+    taken = check_hyperparameters({"gamma": 1, "tau": 1.0, "gae_lambda": 0.0, "learning_starts": 0, "gradient_steps": -1,
+                                   "buffer_size": 10**9, "vf_coef": 0, "batch_size": 1, "sde_sample_freq": -1})  # fmt: skip
+    assert taken == {"gamma": 1.0, "tau": 1.0, "gae_lambda": 0.0, "learning_starts": 0, "gradient_steps": -1,
+                     "buffer_size": 10**9, "vf_coef": 0.0, "batch_size": 1, "sde_sample_freq": -1}  # fmt: skip
+    for key, value, allowed in (("gamma", 0.0, "(0, 1]"), ("tau", 0, "(0, 1]"), ("gamma", 1.0001, "(0, 1]"),
+                                ("buffer_size", 10**9 + 1, "[1, 1e+09]"), ("gradient_steps", -2, "[1, 10000] or one of [-1]"),
+                                ("batch_size", 0, "[1, 1e+07]"), ("max_grad_norm", 0.0, "(0, 1e+12]"),
+                                ("gradient_steps", 1.5, "an integer")):  # fmt: skip
+        with pytest.raises(ValueError, match=f"hyperparameter {key} must be .*{allowed}".replace("[", r"\[").replace("(", r"\(")
+                           .replace("+", r"\+")):  # fmt: skip
+            check_hyperparameters({key: value})
+    schedule = check_hyperparameters({"learning_rate": "lin_4e-3"})["learning_rate"]
+    assert [schedule(p) for p in (1.0, 0.25, 0.0)] == pytest.approx([4e-3, 1e-3, 0.0])
+    base = {"n_timesteps": 100, "policy": "MlpPolicy"}
+    normal = ZooHyperparams.from_dict("td3", {**base, "noise_type": "normal"}).algo_kwargs["action_noise"]
+    assert type(normal) is NormalActionNoise
+    np.testing.assert_array_equal(normal._sigma, np.full(6, 0.1))
+    np.testing.assert_array_equal(normal._mu, np.zeros(6))
+    ou = ZooHyperparams.from_dict("td3", {**base, "noise_type": "ornstein-uhlenbeck", "noise_std": 0.3}).algo_kwargs
+    assert type(ou["action_noise"]) is OrnsteinUhlenbeckActionNoise
+    np.testing.assert_array_equal(ou["action_noise"]._sigma, np.full(6, 0.3))
+    assert ZooHyperparams.from_dict("sac", {**base, "n_envs": 4096}).n_envs == 4096
+    with pytest.raises(ValueError, match="n_envs"):
+        ZooHyperparams.from_dict("sac", {**base, "n_envs": 4097})

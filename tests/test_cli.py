@@ -442,3 +442,174 @@ def test_compare_algo_budgets_merge_into_the_preset(monkeypatch, tmp_path) -> No
     stray = [a for a in ("sac", "td3", "ppo") if a not in QUICK["algos"]]
     if stray:  # an algorithm the study does not train is refused, not ignored
         assert main(["compare", "--quick", "--timesteps", f"{stray[0]}=100", "--out", str(tmp_path / "c")]) == 2
+
+
+# --- option types at their bounds, what robustness/train/compare pass on -------------
+
+
+def _parse_error(capsys, argv: list[str]) -> str:
+    """Parse ``puma-impedance argv`` (nothing runs): it must be refused with status 2; the error line."""
+    from agents.cli import build_parser
+
+    with pytest.raises(SystemExit) as exit_info:
+        build_parser().parse_args(argv)
+    assert exit_info.value.code == 2
+    return capsys.readouterr().err.strip()
+
+
+def test_option_types_accept_their_bounds_and_refuse_one_past(capsys) -> None:
+    """Each documented bound is inclusive: the bound itself parses, one past it is refused naming the option."""
+    from agents.cli import build_parser
+    from controllers.experiments.options import MAX_COUNT, MAX_EPISODES, MAX_SEED
+
+    parse = build_parser().parse_args
+    assert MAX_SEED == 2**32 - 1 and MAX_EPISODES == 1_000_000 and MAX_COUNT == 10**10
+    args = parse(["robustness", "--episodes", "1000000", "--seed", "4294967295", "--chunk-size", str(10**10)])
+    assert (args.episodes, args.seed, args.chunk_size) == (1_000_000, 2**32 - 1, 10**10)
+    assert parse(["robustness", "--seed", "0", "--episodes", "1", "--chunk-size", "1"]).seed == 0
+    for argv, named in ((["robustness", "--episodes", "1000001"], "--episodes"),
+                        (["robustness", "--seed", "4294967296"], "--seed"), (["robustness", "--seed", "-1"], "--seed"),
+                        (["robustness", "--chunk-size", str(10**10 + 1)], "--chunk-size"),
+                        (["train", "--out", "x", "--action-repeat", "21"], "--action-repeat"),
+                        (["train", "--out", "x", "--action-repeat", "0"], "--action-repeat"),
+                        (["train", "--out", "x", "--voltage-rate", "-0.1"], "--voltage-rate"),
+                        (["train", "--out", "x", "--checkpoint-freq", "-1"], "--checkpoint-freq")):  # fmt: skip
+        assert named in _parse_error(capsys, argv), argv
+    args = parse(["train", "--out", "x", "--action-repeat", "20", "--voltage-rate", "0", "--checkpoint-freq", "0",
+                  "--seed", "99999"])  # fmt: skip
+    assert (args.action_repeat, args.voltage_rate, args.checkpoint_freq, args.seed) == (20, 0.0, 0, 99_999)
+    args = parse(["train", "--out", "x", "--action-repeat", "1"])
+    assert args.action_repeat == 1
+    from agents.cli._common import parse_seeds
+
+    assert parse_seeds("0,99999") == (0, 99_999)
+
+
+def test_check_ray_address_refuses_a_port_out_of_range_before_connecting() -> None:
+    from controllers.experiments.jobs import check_ray_address
+
+    for address in ("127.0.0.1:0", "127.0.0.1:65536", "ray://127.0.0.1:70000", ":6379", "127.0.0.1:"):
+        with pytest.raises(ValueError, match="host:port"):
+            check_ray_address(address)
+    with pytest.raises(ValueError, match="no Ray cluster answers"):  # (a valid port where nothing listens)
+        check_ray_address("127.0.0.1:65535")
+    check_ray_address("auto")  # (Ray's own: left to it)
+
+
+def test_robustness_passes_every_option_on_in_its_units(tmp_path, monkeypatch) -> None:
+    """The command line's values reach the study: the error bound given in mm is in m, the ranges as given."""
+    from controllers.experiments import robustness
+
+    seen = {}
+
+    def fake(folder, *args, **kwargs):
+        seen["args"], seen["kwargs"] = args, kwargs
+        (folder / "robustness.md").write_text("# table\n")
+        return {"episodes": args[0]}
+
+    monkeypatch.setattr(robustness, "run_robustness", fake)
+    argv = ["robustness", "--episodes", "7", "--seed", "3", "--noise", "off", "--controllers", "fs, voltage",
+            "--chunk-size", "5", "--force-bound", "120", "--error-bound", "2.5", "--range-bins", "3", "--no-progress",
+            "--wall-stiffness", "0.5", "2", "--resistance", "0.9", "1.1", "--out", str(tmp_path / "r")]  # fmt: skip
+    assert main(argv) == 0
+    episodes, seed, noise, ranges, controllers, chunk_size, executor, address, workers, force, error = seen["args"]
+    assert (episodes, seed, noise, controllers, chunk_size, executor, address, workers) == (
+        7, 3, "off", ("fs", "voltage"), 5, "serial", None, None)
+    assert ranges == {"wall_stiffness": (0.5, 2.0), "resistance": (0.9, 1.1)}
+    assert force == 120.0 and error == pytest.approx(2.5e-3, rel=1e-15)
+    assert seen["kwargs"] == {"progress": False, "range_bins": 3}
+    assert (tmp_path / "r" / "robustness.md").read_text() == "# table\n"
+    seen.clear()
+    assert main(["robustness", "--out", str(tmp_path / "d")]) == 0  # the defaults
+    episodes, seed, noise, ranges, controllers, chunk_size, executor, *_, force, error = seen["args"]
+    assert (episodes, seed, noise, ranges, controllers, chunk_size, executor) == (
+        robustness.DEFAULT_EPISODES, robustness.DEFAULT_SEED, "both", {}, robustness.STUDY, robustness.DEFAULT_CHUNK,
+        "serial")  # fmt: skip
+    assert force == robustness.DEFAULT_FORCE_BOUND and error == pytest.approx(robustness.DEFAULT_ERROR_BOUND, rel=1e-15)
+    assert seen["kwargs"] == {"progress": True, "range_bins": robustness.RANGE_BINS}
+
+
+def test_train_passes_every_option_on_to_its_config(tmp_path, monkeypatch) -> None:
+    """Each ``train`` option reaches ``TrainConfig`` (nothing silently left at its default)."""
+    from pathlib import Path
+    from types import SimpleNamespace
+
+    import agents.training
+    from agents.training import RunInfo
+
+    seen = {}
+
+    def fake(config):
+        seen["config"] = config
+        info = RunInfo(algo=config.algo, base=config.base, scale=None, action_repeat=10, env_kwargs={}, seed=config.seed,
+                       timesteps=1, wall_clock=1.0)  # fmt: skip
+        return SimpleNamespace(info=info, eval_timesteps=[], eval_returns=[], model_path=config.out / "model.zip",
+                               run_dir=config.out)  # fmt: skip
+
+    monkeypatch.setattr(agents.training, "train", fake)
+    hyper = tmp_path / "hp.yml"
+    argv = ["train", "--out", str(tmp_path / "run"), "--algo", "td3", "--base", "voltage", "--timesteps", "123",
+            "--seed", "7", "--n-envs", "3", "--vec-env", "dummy", "--randomize", "--scale", "4.5", "--action-repeat", "5",
+            "--voltage-rate", "0.25", "--hyperparams", str(hyper), "--set", "gamma=0.9", "--set", "batch_size=8",
+            "--eval-freq", "11", "--eval-episodes", "2", "--checkpoint-freq", "13", "--tensorboard", "--no-progress-bar",
+            "--torch-threads", "2", "--verbose", "1", "--overwrite"]  # fmt: skip
+    assert main(argv) == 0
+    c = seen["config"]
+    assert (c.out, c.algo, c.base, c.timesteps, c.seed, c.n_envs, c.vec_env, c.randomize) == (
+        tmp_path / "run", "td3", "voltage", 123, 7, 3, "dummy", True)
+    assert (c.scale, c.action_repeat, c.voltage_rate, Path(c.hyperparams), c.overrides) == (
+        4.5, 5, 0.25, hyper, {"gamma": 0.9, "batch_size": 8})
+    assert (c.eval_freq, c.eval_episodes, c.checkpoint_freq, c.tensorboard, c.progress_bar, c.torch_threads, c.verbose,
+            c.overwrite) == (11, 2, 13, True, False, 2, 1, True)  # fmt: skip
+    seen.clear()
+    assert main(["train", "--out", str(tmp_path / "run2")]) == 0  # the defaults are TrainConfig's
+    c, d = seen["config"], agents.training.TrainConfig(out=tmp_path / "run2")
+    assert c == d
+
+
+def test_compare_set_without_an_algorithm_reaches_every_algorithm_of_the_study(monkeypatch, tmp_path) -> None:
+    import agents.compare
+    from agents.compare import QUICK
+
+    seen = {}
+    monkeypatch.setattr(agents.compare, "run_compare", lambda config, overwrite: seen.setdefault("config", config))
+    assert main(["compare", "--quick", "--algos", "sac,td3,ppo", "--set", "gamma=0.9", "--set", "ppo:n_epochs=3",
+                 "--out", str(tmp_path / "c")]) == 0  # fmt: skip
+    overrides = seen["config"].overrides
+    for algo in ("sac", "td3", "ppo"):
+        assert overrides[algo]["gamma"] == 0.9, algo
+        for key, value in QUICK["overrides"].get(algo, {}).items():  # (the preset's own overrides stay)
+            if key != "gamma" and not (algo == "ppo" and key == "n_epochs"):
+                assert overrides[algo][key] == value
+    assert overrides["ppo"]["n_epochs"] == 3 and "n_epochs" not in overrides["sac"]
+
+
+def test_train_without_overwrite_refuses_the_folder_of_a_previous_run_and_touches_nothing(tmp_path, capsys) -> None:
+    """A folder holding a previous run (its run.json) is refused without --overwrite, before anything is written."""
+    out = tmp_path / "run"
+    (out / "checkpoints").mkdir(parents=True)
+    (out / "checkpoints" / "model_20_steps.zip").write_bytes(b"old checkpoint")
+    (out / "run.json").write_text(json.dumps({"base": "voltage", "status": "complete"}))
+    (out / "model.zip").write_bytes(b"the old model")
+    before = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    err = _error_line(capsys, ["train", "--out", str(out), "--timesteps", "20", *SAC_FAST], "train")
+    assert "not empty" in err and "--overwrite" in err and "no run.json" not in err
+    assert {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
+    assert sorted(p.name for p in out.iterdir()) == ["checkpoints", "model.zip", "run.json"]
+
+
+def test_a_second_ctrl_c_while_a_new_run_is_set_up_leaves_it_recorded_as_interrupted(tmp_path, monkeypatch, capsys) -> None:
+    """Ctrl-C twice during the setup (the second raises at once): the command exits 130 and the run's record does not
+    stay "running" (nothing was trained, so no model)."""
+    from agents import training
+
+    def second_ctrl_c(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(training, "make_training_env", second_ctrl_c)
+    out = tmp_path / "run"
+    assert main(["train", "--out", str(out), "--timesteps", "50", *SAC_FAST]) == 130
+    assert "interrupted" in capsys.readouterr().err
+    record = json.loads((out / "run.json").read_text())
+    assert record["status"] == "interrupted" and record["timesteps"] == 0
+    assert not (out / "model.zip").exists()

@@ -365,3 +365,139 @@ def test_failure_onset_brackets_a_threshold():
     onset = failure_onset(rows, [v >= 1.5 for v in values])["motor_constant"]
     assert onset == {"failed_min": 1.5, "failed_max": 2.5, "passed_min": 0.5, "passed_max": 1.0}
     assert failure_onset(rows, [False] * 5)["resistance"]["failed_min"] is None
+
+
+# --- reproduction verdicts on the worst motor, the Gamma sensitivity, the robustness
+# --- episodes against single-env runs of the same seeds, the chunk plan ---------------------------------------
+
+
+def test_reproduction_verdict_a_is_judged_on_the_worst_motor_and_joint():
+    """Claim (a) holds when any one motor saturates beyond 5 % and any one joint chatters beyond 10 Hz (the evidence
+    says "up to"); the others quiet do not hide it."""
+    from controllers.experiments.reproduce import verdicts
+
+    quiet = [0.0] * 6
+    one_saturating, one_chattering = list(quiet), [1.0] * 6
+    one_saturating[2], one_chattering[4] = 30.0, 45.0
+    m = {"voltage": _run_metrics(saturation_percent=one_saturating, dominant_frequency=one_chattering), "fs": _run_metrics(),
+         "fs_no_corrective": _run_metrics(rms_error_reference=3e-3), "fs_ff": _run_metrics(rms_error_target=1.5e-3)}  # fmt: skip
+    (a,) = [v for v in verdicts(m, [{"gamma": 1e-5, "rms_error_reference": 1.5e-3}]) if v["claim"] == "a"]
+    assert a["verdict"] == "reproduced"
+    assert "up to 45 Hz" in a["evidence"] and "up to 30 %" in a["evidence"]
+
+
+def test_reproduction_verdict_c_names_the_best_gamma_of_the_sensitivity_table():
+    from controllers.experiments.reproduce import verdicts
+
+    m = {"voltage": _run_metrics(saturation_percent=[30.0] * 6, dominant_frequency=[45.0] * 6), "fs": _run_metrics(),
+         "fs_no_corrective": _run_metrics(rms_error_reference=3e-3), "fs_ff": _run_metrics(rms_error_target=1.5e-3)}  # fmt: skip
+    sensitivity = [{"gamma": 1e-4, "rms_error_reference": 3e-3}, {"gamma": 1e-6, "rms_error_reference": 1e-3},
+                   {"gamma": 1e-7, "rms_error_reference": 4e-3}]  # fmt: skip
+    (c,) = [v for v in verdicts(m, sensitivity) if v["claim"] == "c"]
+    assert "best Gamma of the sensitivity table: 1e-06, 1.00 mm" in c["evidence"]
+
+
+def test_gamma_sensitivity_rows_are_the_fs_controller_run_with_each_gamma():
+    """Each row of the sensitivity table equals the FS controller with that Gamma run by hand in a single env."""
+    import gymnasium as gym
+
+    from controllers import make_controller
+    from controllers.experiments.reproduce import GAMMAS, _gamma_sensitivity
+    from puma_impedance_env.evaluation import episode_metrics, run_episode
+
+    rows = _gamma_sensitivity(0, max_steps=1200)
+    assert [r["gamma"] for r in rows] == list(GAMMAS)
+    assert len({r["rms_error_reference"] for r in rows}) == len(GAMMAS)  # (Gamma changes the adaptation)
+    for row in (rows[0], rows[-1]):
+        env = gym.make("PumaImpedance-v0")
+        m = episode_metrics(run_episode(env, make_controller("fs", env, gamma=row["gamma"]), seed=0, max_steps=1200),
+                            timing=False)  # fmt: skip
+        for key in ("rms_error_reference", "rms_error_target", "mean_voltage_step"):
+            assert row[key] == pytest.approx(m[key], rel=1e-12), key
+        assert row["saturation_percent"] == pytest.approx(m["saturation_percent"])
+
+
+def test_robustness_episodes_are_the_single_env_episodes_of_their_seeds(tmp_path):
+    """A noise-off study's rows: each episode equals the same seed run by hand in one env with the same randomization
+    and no sensor noise (metrics and the plant's factors against the nominal plant)."""
+    import gymnasium as gym
+
+    from controllers import make_controller
+    from puma_impedance_env.evaluation import episode_metrics, run_episode
+
+    ranges = {"wall_stiffness": (0.5, 2.0), "resistance": (0.7, 1.3), "wall_position": (-0.01, 0.02),
+              "link_mass": (1.0, 1.0)}  # (nominal link masses: the batched kernel is faster with one model)
+    payload = run_robustness(tmp_path, episodes=1, seed=1001, noise="off", controllers=("fs",), randomization=ranges)
+    assert list(payload["summary"]) == ["fs|noise off"]
+    with open(tmp_path / "episodes.csv") as fh:
+        detail = list(csv.DictReader(fh))
+    assert [(d["seed"], d["setting"]) for d in detail] == [("1001", "noise off")]
+    nominal = gym.make("PumaImpedance-v0").unwrapped
+    nominal.reset(seed=0)
+    nominal_plant = nominal.plant_parameters
+    for d in detail:
+        env = gym.make("PumaImpedance-v0", randomization=ranges, sensor_noise=False)
+        m = episode_metrics(run_episode(env, make_controller("fs", env), seed=int(d["seed"])))
+        plant = env.unwrapped.plant_parameters
+        assert float(d["tracking_error"]) == pytest.approx(m["rms_error_reference"], rel=1e-5)
+        assert float(d["rms_error_target"]) == pytest.approx(m["rms_error_target"], rel=1e-5)
+        assert float(d["peak_force"]) == pytest.approx(m["peak_force"], rel=1e-5)
+        assert float(d["wall_stiffness"]) == pytest.approx(plant.wall.stiffness, rel=1e-5)
+        assert float(d["wall_offset"]) == pytest.approx(plant.wall.position - nominal_plant.wall.position, rel=1e-5)
+        assert float(d["resistance"]) == pytest.approx(np.mean(plant.motor.R / nominal_plant.motor.R), rel=1e-5)
+        assert float(d["inductance"]) == pytest.approx(np.mean(plant.motor.L / nominal_plant.motor.L), rel=1e-5)
+        assert float(d["motor_constant"]) == pytest.approx(np.mean(plant.motor.Km / nominal_plant.motor.Km), rel=1e-5)
+        assert float(d["link_mass"]) == pytest.approx(np.mean(plant.link_mass_scale), rel=1e-5)
+
+
+@pytest.mark.parametrize("episodes, chunk_size", [(1, 1), (5, 1), (5, 2), (6, 3), (7, 3), (4, 4), (3, 10)])
+def test_the_chunk_plan_covers_each_seed_once_in_order_whatever_the_chunk_size(episodes, chunk_size):
+    """Episode k is seed + k for every controller and noise setting, whatever the chunk size: the chunks of a column
+    hold the seeds seed ... seed + episodes - 1 once each, in order, at most chunk_size per chunk."""
+    from controllers.experiments.robustness import plan_chunks
+
+    chunks = plan_chunks(["fs", "voltage"], [False, True], episodes, 50, chunk_size, {"resistance": (0.9, 1.1)})
+    for name in ("fs", "voltage"):
+        for noisy in (False, True):
+            mine = [c for c in chunks if c.controller == name and c.noise == noisy]
+            assert [s for c in mine for s in c.seeds] == list(range(50, 50 + episodes))
+            assert all(1 <= len(c.seeds) <= chunk_size for c in mine)
+            assert len(mine) == -(-episodes // chunk_size)
+            assert all(c.randomization == (("resistance", (0.9, 1.1)),) for c in mine)
+
+
+def test_demo_prints_the_episodes_peak_force_and_error_after_the_first_second(tmp_path, capsys):
+    """The demo's summary line against the same FS episode run by hand: its length, the peak normal contact force and
+    the reproduction table's RMS |x - x_t| over t > 1 s."""
+    import gymnasium as gym
+
+    from controllers import make_controller
+    from puma_impedance_env.evaluation import episode_metrics, run_episode
+
+    assert main(["demo", "--out", str(tmp_path)]) == 0
+    line = capsys.readouterr().out.splitlines()[0]
+    env = gym.make("PumaImpedance-v0")
+    record = run_episode(env, make_controller("fs", env), seed=0)
+    m = episode_metrics(record, timing=False)
+    assert line == (f"episode of {record.steps} steps; peak force {m['peak_force']:.1f} N; "
+                    f"RMS |x - x_t| over t > 1 s: {1e3 * m['rms_error_target']:.2f} mm")  # fmt: skip
+
+
+def test_reproduction_verdicts_b_and_c_at_and_near_their_thresholds():
+    """(b) takes an RMS ||x - xr|| up to 2.5 mm and a mean voltage change up to 0.5 V per period, both inclusive;
+    (c) calls a rise short of 50 % (45 %) a reproduction in part only."""
+    from controllers.experiments.reproduce import verdicts
+
+    def got(**runs):
+        m = {"voltage": _run_metrics(saturation_percent=[30.0] * 6, dominant_frequency=[45.0] * 6), "fs": _run_metrics(),
+             "fs_no_corrective": _run_metrics(rms_error_reference=9e-3), "fs_ff": _run_metrics(rms_error_target=1.5e-3)}  # fmt: skip
+        m.update(runs)
+        return {v["claim"]: v["verdict"] for v in verdicts(m, [{"gamma": 1e-5, "rms_error_reference": 1.5e-3}])}
+
+    assert got(fs=_run_metrics(rms_error_reference=2.5e-3))["b"] == "reproduced"
+    assert got(fs=_run_metrics(rms_error_reference=2.2e-3))["b"] == "reproduced"
+    assert got(fs=_run_metrics(mean_voltage_step=0.5))["b"] == "reproduced"
+    assert got(fs=_run_metrics(mean_voltage_step=0.5001))["b"] == "not reproduced"
+    exact = 2.0**-9
+    assert got(fs=_run_metrics(rms_error_reference=exact),
+               fs_no_corrective=_run_metrics(rms_error_reference=1.45 * exact))["c"] == "reproduced in part"  # fmt: skip
