@@ -56,12 +56,14 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from controllers.experiments.jobs import run_jobs
+from controllers.experiments.options import MAX_EPISODES
 from puma_impedance_env.reporting import Estimate, mean_ci
 
 from .envs import (
     CONDITION_SPECS,
     CONDITIONS,
     HELD_OUT_CONDITIONS,
+    MAX_EVAL_CALLBACK_EPISODES,
     MAX_TRAINING_SEED,
     STOCHASTIC_CONDITIONS,
     TRAINING_CONDITIONS,
@@ -279,13 +281,14 @@ class CompareConfig:
                 if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                     raise ValueError(f"{name}[{algo!r}] must be an integer >= 1, got {value!r}")
             setattr(self, name, {a: int(table[a]) for a in self.algos})
-        for name in ("episodes", "n_envs", "eval_episodes"):
+        from .training import MAX_ENVS, check_overrides  # (SB3: only once a study is configured)
+
+        for name, maximum in (("episodes", MAX_EPISODES), ("n_envs", MAX_ENVS), ("eval_episodes", MAX_EVAL_CALLBACK_EPISODES)):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 1 <= value <= maximum:
+                raise ValueError(f"{name} must be an integer in [1, {maximum:,}], got {value!r}")
         if not isinstance(self.overrides, dict) or any(a not in GRID_ALGOS for a in self.overrides):
             raise ValueError(f"overrides must map algorithms ({', '.join(GRID_ALGOS)}) to hyperparameters, got {self.overrides!r}")
-        from .training import check_overrides  # (SB3: only once a study is configured)
 
         for algo, values in self.overrides.items():
             if not isinstance(values, dict):

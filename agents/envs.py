@@ -4,7 +4,9 @@ Seeds: training env ``i`` of a run with seed ``S`` is seeded ``S + i`` (SB3's
 ``make_vec_env``); the ``EvalCallback`` during training uses the fixed seeds
 ``EVAL_CALLBACK_SEED + j``; the final evaluation (``evaluate``, ``compare``) resets
 episode ``j`` with ``HELD_OUT_SEED + S + j``.  The three ranges never meet for
-``S <= MAX_TRAINING_SEED`` (99,999; ``train`` refuses more), so evaluation plants (under randomization) are held out.
+``S <= MAX_TRAINING_SEED`` (99,999; ``train`` refuses more) and at most
+``MAX_EVAL_CALLBACK_EPISODES`` (100,000) episodes per EvalCallback evaluation, so evaluation plants (under
+randomization) are held out.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ __all__ = [
     "STOCHASTIC_CONDITIONS",
     "EVAL_CALLBACK_SEED",
     "HELD_OUT_SEED",
+    "MAX_EVAL_CALLBACK_EPISODES",
     "MAX_TRAINING_SEED",
     "condition_kwargs",
     "make_env",
@@ -67,6 +70,8 @@ EVAL_CALLBACK_SEED = 900_000
 HELD_OUT_SEED = 1_000_000
 #: the largest training seed: below it the training, EvalCallback and held-out seed ranges never meet
 MAX_TRAINING_SEED = 99_999
+#: the most EvalCallback episodes per evaluation: their seeds stay below the held-out ones
+MAX_EVAL_CALLBACK_EPISODES = HELD_OUT_SEED - EVAL_CALLBACK_SEED
 
 
 def condition_kwargs(condition: str) -> dict[str, Any]:

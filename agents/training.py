@@ -41,10 +41,10 @@ from typing import Any
 
 import numpy as np
 
-from controllers.experiments.options import MAX_COUNT, MAX_EPISODES
+from controllers.experiments.options import MAX_COUNT
 from puma_impedance_env.config import EnvConfig
 
-from .envs import EVAL_CALLBACK_SEED, MAX_TRAINING_SEED, condition_kwargs, make_residual_env, SeedCycle
+from .envs import EVAL_CALLBACK_SEED, MAX_EVAL_CALLBACK_EPISODES, MAX_TRAINING_SEED, SeedCycle, condition_kwargs, make_residual_env
 from .hyperparams import ALGORITHMS, check_hyperparameters, load_hyperparams
 from .residual import BASE_NAMES, REWARD_TERMS
 
@@ -161,7 +161,7 @@ class TrainConfig:
         if isinstance(rate, bool) or not isinstance(rate, (int, float, np.floating, np.integer)) or not 0 <= rate < np.inf:
             raise ValueError(f"voltage_rate must be a finite number >= 0 (reward weight), got {rate!r}")
         self.voltage_rate = float(rate)
-        for name, maximum in (("eval_freq", MAX_COUNT), ("eval_episodes", MAX_EPISODES), ("torch_threads", MAX_THREADS)):
+        for name, maximum in (("eval_freq", MAX_COUNT), ("eval_episodes", MAX_EVAL_CALLBACK_EPISODES), ("torch_threads", MAX_THREADS)):
             setattr(self, name, _integer(getattr(self, name), name, 1, maximum))
         for name, maximum in (("checkpoint_freq", MAX_COUNT), ("seed", MAX_TRAINING_SEED), ("verbose", 2)):
             setattr(self, name, _integer(getattr(self, name), name, 0, maximum))

@@ -8,7 +8,7 @@ from pathlib import Path
 from agents.hyperparams import ALGORITHMS, HYPERPARAMS_DIR
 from agents.residual import BASE_NAMES
 from agents.training import MAX_ACTION_REPEAT, VEC_ENVS, TrainConfig
-from agents.envs import MAX_TRAINING_SEED
+from agents.envs import MAX_EVAL_CALLBACK_EPISODES, MAX_TRAINING_SEED
 from controllers.experiments.options import (
     integer_in,
     nonnegative_float,
@@ -67,7 +67,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="override a hyperparameter (YAML value), e.g. --set learning_rate=1e-3; repeatable")
     p.add_argument("--eval-freq", type=positive_int, default=TrainConfig.eval_freq,
                    help="agent steps between evaluations (default: %(default)s)")
-    p.add_argument("--eval-episodes", type=positive_int, default=TrainConfig.eval_episodes,
+    p.add_argument("--eval-episodes", type=integer_in(1, MAX_EVAL_CALLBACK_EPISODES), default=TrainConfig.eval_episodes,
                    help="episodes per evaluation under --randomize (default: %(default)s)")
     p.add_argument("--checkpoint-freq", type=nonnegative_int, default=TrainConfig.checkpoint_freq,
                    help="agent steps between checkpoints, 0: none (default: %(default)s)")
