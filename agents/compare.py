@@ -281,12 +281,10 @@ class CompareConfig:
                 if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                     raise ValueError(f"{name}[{algo!r}] must be an integer >= 1, got {value!r}")
             setattr(self, name, {a: int(table[a]) for a in self.algos})
-        from .training import MAX_ENVS, check_overrides  # (SB3: only once a study is configured)
+        from .training import MAX_ENVS, bounded_integer, check_overrides  # (SB3: only once a study is configured)
 
         for name, maximum in (("episodes", MAX_EPISODES), ("n_envs", MAX_ENVS), ("eval_episodes", MAX_EVAL_CALLBACK_EPISODES)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 1 <= value <= maximum:
-                raise ValueError(f"{name} must be an integer in [1, {maximum:,}], got {value!r}")
+            setattr(self, name, bounded_integer(getattr(self, name), name, 1, maximum))
         if not isinstance(self.overrides, dict) or any(a not in GRID_ALGOS for a in self.overrides):
             raise ValueError(f"overrides must map algorithms ({', '.join(GRID_ALGOS)}) to hyperparameters, got {self.overrides!r}")
 

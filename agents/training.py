@@ -60,6 +60,7 @@ __all__ = [
     "DEFAULT_INFO_KEYWORDS",
     "VEC_ENVS",
     "MAX_ACTION_REPEAT",
+    "bounded_integer",
 ]
 
 #: what a run directory holds (replaced by ``overwrite`` once a new run has started)
@@ -156,15 +157,15 @@ class TrainConfig:
         for name, maximum in (("timesteps", MAX_COUNT), ("n_envs", MAX_ENVS), ("action_repeat", MAX_ACTION_REPEAT)):
             value = getattr(self, name)
             if value is not None:
-                setattr(self, name, _integer(value, name, 1, maximum))
+                setattr(self, name, bounded_integer(value, name, 1, maximum))
         rate = self.voltage_rate
         if isinstance(rate, bool) or not isinstance(rate, (int, float, np.floating, np.integer)) or not 0 <= rate < np.inf:
             raise ValueError(f"voltage_rate must be a finite number >= 0 (reward weight), got {rate!r}")
         self.voltage_rate = float(rate)
         for name, maximum in (("eval_freq", MAX_COUNT), ("eval_episodes", MAX_EVAL_CALLBACK_EPISODES), ("torch_threads", MAX_THREADS)):
-            setattr(self, name, _integer(getattr(self, name), name, 1, maximum))
+            setattr(self, name, bounded_integer(getattr(self, name), name, 1, maximum))
         for name, maximum in (("checkpoint_freq", MAX_COUNT), ("seed", MAX_TRAINING_SEED), ("verbose", 2)):
-            setattr(self, name, _integer(getattr(self, name), name, 0, maximum))
+            setattr(self, name, bounded_integer(getattr(self, name), name, 0, maximum))
         if self.scale is not None:
             from .residual import ResidualAction
 
@@ -173,7 +174,9 @@ class TrainConfig:
             raise ValueError(f"overrides must be a dict of hyperparameter names to values, got {self.overrides!r}")
 
 
-def _integer(value: Any, name: str, minimum: int, maximum: int) -> int:
+def bounded_integer(value: Any, name: str, minimum: int, maximum: int) -> int:
+    """``value`` as an int in ``[minimum, maximum]``, or a ``ValueError`` naming ``name`` and the range (a run's and a
+    study's settings)."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not minimum <= value <= maximum:
         raise ValueError(f"{name} must be an integer in [{minimum}, {maximum:,}], got {value!r}")
     return int(value)

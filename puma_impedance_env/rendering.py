@@ -121,7 +121,6 @@ class PumaRenderer:
         self._build_axes(self.trajectory)
         self.fig.canvas.mpl_connect("draw_event", self._on_draw)
 
-    # --- figure -------------------------------------------------------------------------------------
     def _build_axes(self, trajectory: "CircleTrajectory") -> None:
         """The static scene (axes, desired circle, legend) and the moving artists, drawn later."""
         ax = self.ax = self.fig.add_subplot(111, projection="3d")
