@@ -31,7 +31,7 @@ import numpy as np
 
 from controllers.experiments.options import check_writable_folder, run_script, write_outputs
 from puma_impedance_env.arm import PAPER_INITIAL_JOINT_POSITIONS, PumaArm
-from puma_impedance_env.integration import reference_trajectory, replay, tip_positions
+from puma_impedance_env.reference_solver import reference_trajectory, replay, tip_positions
 from puma_impedance_env.plant import ElectromechanicalPlant, PlantParameters
 
 DT = 1e-3

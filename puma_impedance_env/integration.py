@@ -58,14 +58,13 @@ small (``benchmarks/contact_accuracy.py`` measures both).
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Callable, NamedTuple
+from typing import TYPE_CHECKING, Any, Callable, NamedTuple, Protocol
 
 import numpy as np
 import pinocchio as pin
 
 if TYPE_CHECKING:  # pragma: no cover
     from .motors import MotorParameters
-    from .plant import ElectromechanicalPlant
 
 __all__ = [
     "CONTACT_PHASE",
@@ -80,9 +79,7 @@ __all__ = [
     "check_period",
     "circuit_coefficients",
     "period_coefficients",
-    "reference_trajectory",
-    "replay",
-    "tip_positions",
+    "SteppedPlant",
 ]
 
 #: Names of the 6-vectors in the work vector, in order: state ``q0, v0, I0``, held
@@ -272,6 +269,36 @@ def period_coefficients(motor: "MotorParameters", h: float) -> PeriodCoefficient
     return PeriodCoefficients(T0, P, T1, Y, Kt * Ke * c["psi"] * invL, c)
 
 
+class SteppedPlant(Protocol):
+    """What :class:`ExponentialTrapezoid` reads and writes of the plant it advances.
+
+    :class:`~puma_impedance_env.plant.ElectromechanicalPlant` is the one plant of the project.
+    """
+
+    model: pin.Model
+    """Its Pinocchio model (the rotor inertia in the armature)."""
+    data: pin.Data
+    parameters: Any
+    """Its parameters; ``parameters.motor`` is a :class:`~puma_impedance_env.motors.MotorParameters`."""
+    state: np.ndarray
+    """``[q, q', Ia]`` (18,), advanced in place; ``q`` and ``dq`` are views of it."""
+    q: np.ndarray
+    dq: np.ndarray
+    force: float
+    """Wall force (N) at the state of the last :meth:`update_contact`."""
+    contact_torque: np.ndarray
+    """``J^T F_ext`` (N m) at that state."""
+
+    def contact_substeps(self) -> int:
+        """Sub-steps of the next period at the current state."""
+
+    def update_contact(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """Kinematics and wall force at ``(q, dq)``; returns ``J^T F_ext`` (N m)."""
+
+    def tip_jacobian(self) -> np.ndarray:
+        """Geometric tip Jacobian (6, 6) at the last kinematics update."""
+
+
 class ExponentialTrapezoid:
     """The integrator of the module doc, bound to one plant.
 
@@ -282,7 +309,7 @@ class ExponentialTrapezoid:
         ``substeps`` everywhere (for studies of the scheme itself).
     """
 
-    def __init__(self, plant: "ElectromechanicalPlant", dt: float, substeps: int = 1, contact_aware: bool = True) -> None:
+    def __init__(self, plant: SteppedPlant, dt: float, substeps: int = 1, contact_aware: bool = True) -> None:
         self.plant = plant
         self.dt, self.substeps, self.h = check_period(dt, substeps)
         self.contact_aware = bool(contact_aware)
@@ -412,74 +439,3 @@ class ExponentialTrapezoid:
             I1 = c["E"] * I0 + c["c1"] * forcing - Ke * (v1 - v0) / (L * h) * c["g"]
             y = np.concatenate([q1, v1, I1])
         return y
-
-
-def reference_trajectory(
-    plant: "ElectromechanicalPlant",
-    state0: np.ndarray,
-    voltages: np.ndarray,
-    dt: float,
-    rtol: float = 1e-10,
-    atol: float = 1e-12,
-    method: str = "DOP853",
-    max_speed_and_current: float = 1e4,
-) -> np.ndarray:
-    """Tight reference solution with SciPy's ``solve_ivp`` and the same held voltages.
-
-    Integrates the continuous model :meth:`ElectromechanicalPlant.derivative` over
-    each control period separately (the voltage jumps at period boundaries).
-
-    :param plant: supplies the model and parameters (its own state is not touched).
-    :param state0: initial ``[q, q', Ia]`` (18,).
-    :param voltages: applied (saturated) voltages, shape (T, 6) (V).
-    :param dt: control period (s).
-    :param max_speed_and_current: a joint speed (rad/s) or current (A) beyond this ends the
-        solution with an error: a diverging model would otherwise take ever smaller steps.
-    :returns: states at the period boundaries, shape (T + 1, 18).
-    :raises RuntimeError: if the solver fails or the solution diverges.
-    """
-    from scipy.integrate import solve_ivp
-
-    voltages = np.asarray(voltages, dtype=float)
-    out = np.empty((len(voltages) + 1, 18))
-    y = np.array(state0, dtype=float)
-    out[0] = y
-    for n, u in enumerate(voltages):
-        sol = solve_ivp(lambda t, yy: plant.derivative(yy, u), (0.0, dt), y, method=method, rtol=rtol, atol=atol)
-        if not sol.success:  # pragma: no cover
-            raise RuntimeError(f"reference solver failed at period {n}: {sol.message}")
-        y = sol.y[:, -1]
-        if not np.abs(y[6:]).max() <= max_speed_and_current:  # (NaN included)
-            raise RuntimeError(
-                f"reference solution diverges at period {n}: |q'| or |Ia| = {np.abs(y[6:]).max():.3g} "
-                f"> {max_speed_and_current:g}"
-            )
-        out[n + 1] = y
-    return out
-
-
-def replay(plant: "ElectromechanicalPlant", q0: np.ndarray, voltages: np.ndarray) -> np.ndarray:
-    """The plant's own integrator from rest at ``q0`` under held voltages: what :func:`reference_trajectory` checks.
-
-    :param plant: the plant (its state is reset and advanced).
-    :param q0: joint positions at rest (rad), (6,).
-    :param voltages: applied (saturated) voltages, shape (T, 6) (V).
-    :returns: states at the period boundaries, shape (T + 1, 18).
-    """
-    plant.reset(np.asarray(q0, dtype=float))
-    out = np.empty((len(voltages) + 1, 18))
-    out[0] = plant.state
-    for n, u in enumerate(voltages):
-        plant.step(u)
-        out[n + 1] = plant.state
-    return out
-
-
-def tip_positions(plant: "ElectromechanicalPlant", states: np.ndarray) -> np.ndarray:
-    """End-effector positions (m) of states ``[q, q', Ia]`` (T, 18), from Pinocchio's frame placement: (T, 3)."""
-    data = plant.model.createData()
-    out = np.empty((len(states), 3))
-    for k, y in enumerate(states):
-        pin.framesForwardKinematics(plant.model, data, y[:6])
-        out[k] = data.oMf[plant.ee_frame].translation
-    return out

@@ -7,7 +7,8 @@ import pinocchio as pin
 import pytest
 
 from puma_impedance_env.arm import PAPER_INITIAL_JOINT_POSITIONS, PumaArm
-from puma_impedance_env.integration import circuit_coefficients, reference_trajectory, replay, tip_positions
+from puma_impedance_env.integration import circuit_coefficients
+from puma_impedance_env.reference_solver import reference_trajectory, replay, tip_positions
 from puma_impedance_env.plant import ElectromechanicalPlant, PlantParameters
 
 DT = 1e-3

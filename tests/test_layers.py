@@ -93,3 +93,46 @@ def test_importing_the_simulator_loads_neither_controllers_nor_agents_nor_sb3() 
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
+
+
+def _module_name(path: Path) -> str:
+    parts = path.relative_to(ROOT).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _import_graph() -> dict[str, set[str]]:
+    """Module -> the project modules it imports (type-checking and nested imports included; package faces left out)."""
+    paths = {_module_name(p): p for p in _modules()}
+    faces = {name for name, p in paths.items() if p.name == "__init__.py"}
+    graph: dict[str, set[str]] = {}
+    for name, path in paths.items():
+        if name in faces:
+            continue
+        targets = set()
+        for module, names, _ in _imports(path):
+            for target in [f"{module}.{n}" for n in names] + [module]:
+                if target in paths and target not in faces and target != name:
+                    targets.add(target)
+                    break
+        graph[name] = targets
+    return graph
+
+
+def test_no_module_imports_back_into_a_module_that_imports_it() -> None:
+    graph = _import_graph()
+    state: dict[str, int] = {}  # 1 = on the path, 2 = done
+
+    def visit(node: str, path: list[str]) -> None:
+        state[node] = 1
+        for target in sorted(graph[node]):
+            if state.get(target) == 1:
+                cycle = path[path.index(target) :] + [target]
+                pytest.fail("import cycle: " + " -> ".join(cycle))
+            if target not in state:
+                visit(target, path + [target])
+        state[node] = 2
+
+    for node in sorted(graph):
+        if node not in state:
+            visit(node, [node])
+    assert len(graph) > 40  # (the graph holds the project's modules)
