@@ -56,7 +56,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from controllers.experiments.jobs import run_jobs
-from controllers.experiments.options import MAX_EPISODES
+from controllers.experiments.options import MAX_COUNT, MAX_EPISODES
 from puma_impedance_env.reporting import Estimate, mean_ci
 
 from .envs import (
@@ -245,7 +245,6 @@ class CompareConfig:
         self.out = Path(self.out)
         self.algos, self.bases, self.trainings = tuple(self.algos), tuple(self.bases), tuple(self.trainings)
         self.smooth_bases = tuple(self.smooth_bases)
-        self.seeds = tuple(int(s) for s in self.seeds)
         for name, values, allowed in (
             ("algos", self.algos, GRID_ALGOS),
             ("bases", self.bases, GRID_BASES),
@@ -259,11 +258,12 @@ class CompareConfig:
             raise ValueError("compare needs at least one algorithm, one seed and one base")
         if self.bases and not self.trainings:
             raise ValueError("compare needs at least one training condition")
+        from .training import MAX_ENVS, bounded_integer, check_overrides  # (SB3: only once a study is configured)
+
+        # (in [0, MAX_TRAINING_SEED]: apart from the evaluation seeds)
+        self.seeds = tuple(bounded_integer(s, "seeds", 0, MAX_TRAINING_SEED) for s in self.seeds)
         if len(set(self.seeds)) != len(self.seeds):
             raise ValueError(f"training seeds must be distinct, got {self.seeds}")
-        if any(not 0 <= s <= MAX_TRAINING_SEED for s in self.seeds):
-            raise ValueError(f"training seeds must be integers in [0, {MAX_TRAINING_SEED:,}] (apart from the evaluation "
-                             f"seeds), got {self.seeds}")  # fmt: skip
         if self.executor not in ("ray", "serial"):
             raise ValueError(f"executor must be 'ray' or 'serial', got {self.executor!r}")
         if self.address is not None and (self.executor != "ray" or self.num_cpus is not None):
@@ -276,13 +276,7 @@ class CompareConfig:
             missing = [a for a in self.algos if a not in table]
             if missing:
                 raise ValueError(f"{name} needs a value for {missing}")
-            for algo in self.algos:
-                value = table[algo]
-                if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                    raise ValueError(f"{name}[{algo!r}] must be an integer >= 1, got {value!r}")
-            setattr(self, name, {a: int(table[a]) for a in self.algos})
-        from .training import MAX_ENVS, bounded_integer, check_overrides  # (SB3: only once a study is configured)
-
+            setattr(self, name, {a: bounded_integer(table[a], f"{name}[{a!r}]", 1, MAX_COUNT) for a in self.algos})
         for name, maximum in (("episodes", MAX_EPISODES), ("n_envs", MAX_ENVS), ("eval_episodes", MAX_EVAL_CALLBACK_EPISODES)):
             setattr(self, name, bounded_integer(getattr(self, name), name, 1, maximum))
         if not isinstance(self.overrides, dict) or any(a not in GRID_ALGOS for a in self.overrides):
@@ -292,8 +286,8 @@ class CompareConfig:
             if not isinstance(values, dict):
                 raise ValueError(f"overrides[{algo!r}] must map hyperparameters to values, got {values!r}")
             check_overrides(algo, values)
-        if self.num_cpus is not None and self.num_cpus < 1:
-            raise ValueError(f"num_cpus must be >= 1, got {self.num_cpus!r}")
+        if self.num_cpus is not None:
+            self.num_cpus = bounded_integer(self.num_cpus, "num_cpus", 1, MAX_COUNT)
 
     def jobs(self) -> list["Job"]:
         """Training jobs first (the long ones: PPO, then the off-policy ones), then the classical controllers alone."""

@@ -65,6 +65,26 @@ def test_config_errors_name_the_setting(tmp_path):
     assert CompareConfig(out=tmp_path, timesteps=500, eval_freq=100).timesteps == {a: 500 for a in ALGORITHMS}
 
 
+
+def test_counts_and_seeds_are_integers_within_their_bounds(tmp_path):
+    """A fractional seed or budget is refused, never truncated; every count has an upper bound in its message."""
+    from agents.envs import MAX_TRAINING_SEED
+    from controllers.experiments.options import MAX_COUNT
+
+    for kwargs, match in (
+        ({"seeds": (0.5, 1)}, r"seeds must be an integer in \[0, 99,999\], got 0.5"),
+        ({"seeds": (MAX_TRAINING_SEED + 1,)}, r"seeds must be an integer in \[0, 99,999\]"),
+        ({"seeds": ("1",)}, "seeds"), ({"seeds": (True,)}, "seeds"),
+        ({"timesteps": {"sac": 10**11, "td3": 1, "ppo": 1}}, r"timesteps\['sac'\] must be an integer in \[1, 10,000,000,000\]"),
+        ({"eval_freq": 2.5}, r"eval_freq\['sac'\] must be an integer"), ({"timesteps": 0}, "timesteps"),
+        ({"num_cpus": 1.5}, r"num_cpus must be an integer in \[1, "), ({"num_cpus": 0}, "num_cpus"),
+    ):  # fmt: skip
+        with pytest.raises(ValueError, match=match):
+            CompareConfig(out=tmp_path, **kwargs)
+    config = CompareConfig(out=tmp_path, seeds=(np.int64(MAX_TRAINING_SEED), 0), timesteps=MAX_COUNT, num_cpus=np.int64(2))
+    assert config.seeds == (MAX_TRAINING_SEED, 0) and all(type(s) is int for s in config.seeds)
+    assert config.timesteps == {a: MAX_COUNT for a in ALGORITHMS} and type(config.num_cpus) is int
+
 def test_policy_names_carry_kind_base_algorithm_training():
     assert policy_name("base", "fs_ff") == "base:fs_ff"
     assert policy_name("residual", "fs_ff", "td3", "nominal") == "residual:fs_ff:td3:nominal"
