@@ -31,7 +31,7 @@ differences ``"difference_to_base"`` (policy - its base alone), ``"difference_to
 FS with feedforward alone) and, for a randomized-trained one, ``"difference_to_nominal_training"``
 (policy - the same configuration trained nominal, seed by seed), all on the same episodes.
 ``learning_curves[policy]`` holds the evaluation return against agent steps (mean and CI over
-seeds) and where it plateaus; ``verdicts`` the answers to the study's questions with their
+seeds, the seeds it averages) and where it plateaus (the step and its status); ``verdicts`` the answers to the study's questions with their
 evidence.  No wall clock: timings go to ``timings/`` (``timings.json`` and the learning curves
 against wall-clock time), the run's timing record, which differs from run to run as
 ``docs/bench/`` does; every other file regenerates identically.
@@ -127,7 +127,7 @@ RESULTS_LAYOUT = (
     "summary[policy][condition] = {'unit', 'summary': {metric: {'mean', 'ci' [low, high], 'ci95' (half-width), 'n', "
     "'std'}}, 'difference_to_base', 'difference_to_fs_ff', 'difference_to_nominal_training' (learned policies; same "
     "layout)}; policy = 'base:<controller>' | 'residual:<base>:<algo>:<training>[:smooth]' | "
-    "'pure:none:<algo>:<training>[:smooth]'; learning_curves[policy] = {'timesteps', 'mean', 'ci95', 'plateau'}; "
+    "'pure:none:<algo>:<training>[:smooth]'; learning_curves[policy] = {'timesteps', 'mean', 'ci95', 'plateau', 'status', 'seeds'}; "
     "verdicts[key] = {'question', 'answer', 'evidence'}"
 )
 
@@ -290,7 +290,8 @@ class CompareConfig:
             self.num_cpus = bounded_integer(self.num_cpus, "num_cpus", 1, MAX_COUNT)
 
     def jobs(self) -> list["Job"]:
-        """Training jobs first (the long ones: PPO, then the off-policy ones), then the classical controllers alone."""
+        """Training jobs first (the long ones), algorithm by algorithm in the order of ``algos``, then the classical
+        controllers alone."""
         jobs = []
         for algo in self.algos:
             for base in self.bases:
@@ -570,7 +571,7 @@ def _plateau(steps: np.ndarray, mean: np.ndarray) -> tuple[int | None, str]:
     Status ``"flattened"``: from the returned step on, the curve stays within :data:`PLATEAU_SHARE`
     of its total gain of its end value, and its last third gains less than that; ``"still
     improving"``: its last third gains more (step ``None``); ``"no gain"``: it ends no higher
-    than it starts (step ``None``); ``"too short"``: fewer than 3 points.
+    than it starts (step ``None``); ``"too short"``: fewer than 3 points, or a point that is not finite.
     """
     if len(steps) < 3 or not np.all(np.isfinite(mean)):
         return None, "too short"
