@@ -254,9 +254,14 @@ def reference_positions(record: EpisodeRecord, kp: float = 8000.0, kd: float = 8
 
 
 def _dominant_frequency(signal: np.ndarray, dt: float) -> float:
-    s = signal - signal.mean()
-    if len(s) < 4 or not np.any(s):
+    """The frequency (Hz) of the largest non-zero bin of the signal's spectrum; 0 for a constant signal.
+
+    (A constant is told by its range, not by the mean removed: a mean that is not representable leaves
+    rounding noise, whose largest bin would be a made-up frequency.)
+    """
+    if len(signal) < 4 or np.ptp(signal) == 0.0:
         return 0.0
+    s = signal - signal.mean()
     spectrum = np.abs(np.fft.rfft(s))
     freqs = np.fft.rfftfreq(len(s), dt)
     spectrum[0] = 0.0
