@@ -411,10 +411,18 @@ def test_run_jobs_reports_each_result_as_it_arrives_and_keeps_the_jobs_order() -
     assert run_jobs(abs, [], executor="ray") == []  # (nothing to run: no cluster is started)
 
 
-def test_a_ray_jobs_error_reaches_the_caller_as_the_jobs_own_exception() -> None:
+@pytest.fixture(scope="module")
+def ray_cluster():
+    """One local Ray cluster of 2 CPUs for the tests of the Ray path (``run_jobs`` uses a running one and leaves it up)."""
+    ray = pytest.importorskip("ray")
+    ray.init(address="local", num_cpus=2, include_dashboard=False, logging_level="warning", log_to_driver=False)
+    yield
+    ray.shutdown()
+
+
+def test_a_ray_jobs_error_reaches_the_caller_as_the_jobs_own_exception(ray_cluster) -> None:
     """Through Ray a job's ValueError comes back as that ValueError (its one-line message), not as Ray's report of
     it (the remote traceback with process ids and colour codes), so the command prints one line."""
-    pytest.importorskip("ray")
     from controllers.experiments.jobs import run_jobs
 
     from ipaddress import ip_address
@@ -422,6 +430,23 @@ def test_a_ray_jobs_error_reaches_the_caller_as_the_jobs_own_exception() -> None
     with pytest.raises(ValueError) as info:
         run_jobs(ip_address, ["127.0.0.1", "abc"], executor="ray", num_cpus=1)
     assert type(info.value) is ValueError and str(info.value) == "'abc' does not appear to be an IPv4 or IPv6 address"
+
+
+def test_jobs_through_ray_come_back_in_their_order_whatever_order_they_finish(ray_cluster) -> None:
+    """Three Ray tasks on two CPUs that finish in any order (the first sleeps): the results in the jobs' order, each
+    reported once to ``on_result`` with its own index, and each log line naming the job that just finished."""
+    import subprocess
+
+    from controllers.experiments.jobs import run_jobs
+
+    jobs = ["sleep 2; echo first", "echo second", "echo third"]
+    events: list[tuple] = []
+    out = run_jobs(subprocess.getoutput, jobs, executor="ray", num_cpus=2, describe=lambda job: job.split("echo ")[1],
+                   log=lambda line: events.append(("log", line)), on_result=lambda i, r: events.append((i, r)))  # fmt: skip
+    assert out == ["first", "second", "third"]
+    results = events[0::2]
+    assert sorted(results) == [(0, "first"), (1, "second"), (2, "third")]
+    assert events[1::2] == [("log", f"[{n + 1}/3] {name} done") for n, (_, name) in enumerate(results)]
 
 
 def test_compare_algo_budgets_merge_into_the_preset(monkeypatch, tmp_path) -> None:

@@ -485,24 +485,6 @@ def test_a_study_gives_the_same_rows_whatever_its_chunk_size(short_study, tmp_pa
     assert [line.split(",")[seed_column] for line in lines[1:]] == ["70", "71", "72"]
 
 
-def test_jobs_through_ray_come_back_in_their_order_whatever_order_they_finish():
-    """Three Ray tasks on two CPUs that finish in any order (the first sleeps): the results in the jobs' order, each
-    reported once to ``on_result`` with its own index, and each log line naming the job that just finished."""
-    pytest.importorskip("ray")
-    import subprocess
-
-    from controllers.experiments.jobs import run_jobs
-
-    jobs = ["sleep 2; echo first", "echo second", "echo third"]
-    events: list[tuple] = []
-    out = run_jobs(subprocess.getoutput, jobs, executor="ray", num_cpus=2, describe=lambda job: job.split("echo ")[1],
-                   log=lambda line: events.append(("log", line)), on_result=lambda i, r: events.append((i, r)))  # fmt: skip
-    assert out == ["first", "second", "third"]
-    results = events[0::2]
-    assert sorted(results) == [(0, "first"), (1, "second"), (2, "third")]
-    assert events[1::2] == [("log", f"[{n + 1}/3] {name} done") for n, (_, name) in enumerate(results)]
-
-
 # --- statistics at their ends, metrics on signals with known answers, the robustness summary ----------
 def test_exact_binomial_interval_and_rank_correlation() -> None:
     from scipy.stats import binomtest
