@@ -45,6 +45,7 @@ __all__ = [
     "BASE_NAMES",
     "DEFAULT_ACTION_REPEAT",
     "DEFAULT_RESIDUAL_SCALE",
+    "MAX_ACTION_REPEAT",
     "REWARD_TERMS",
     "make_base",
     "ResidualAction",
@@ -58,6 +59,8 @@ __all__ = [
 BASE_NAMES: tuple[str, ...] = (*CONTROLLERS, "none")
 #: env steps per agent step: 10 gives the agent 100 Hz on the env's 1 kHz.
 DEFAULT_ACTION_REPEAT = 10
+#: the largest ``action_repeat``: the agent at 50 Hz (1 is the env's 1 kHz), the interface's studied range
+MAX_ACTION_REPEAT = 20
 #: residual authority (V) with a base: a quarter of the amplifier's 60 V rail.
 DEFAULT_RESIDUAL_SCALE = 15.0
 
@@ -146,7 +149,7 @@ class ResidualRule:
     :param base: a registered controller name, ``None``/``"none"`` or a policy object (see :func:`make_base`);
         with N > 1 an object must accept a batch (N, 67) with per-row states restarted by ``episode_start``.
     :param scale: residual authority (V), scalar or (6,); default 15 V with a base, ``v_max`` without.
-    :param action_repeat: env steps per agent step (>= 1).
+    :param action_repeat: env steps per agent step, 1 to :data:`MAX_ACTION_REPEAT`.
     :param num_envs: ``N``.
     :param base_kwargs: overrides for a base given by name.
     """
@@ -160,8 +163,7 @@ class ResidualRule:
         num_envs: int = 1,
         base_kwargs: dict[str, Any] | None = None,
     ) -> None:
-        if isinstance(action_repeat, bool) or not isinstance(action_repeat, (int, np.integer)) or action_repeat < 1:
-            raise ValueError(f"action_repeat must be an integer >= 1, got {action_repeat!r}")
+        action_repeat = integer(action_repeat, "action_repeat (env steps per agent step)", minimum=1, maximum=MAX_ACTION_REPEAT)
         if base_kwargs is not None and (not isinstance(base_kwargs, Mapping) or not all(isinstance(k, str) for k in base_kwargs)):
             raise ValueError(f"base_kwargs must be a mapping of the base controller's argument names to values, got {base_kwargs!r}")
         self.config: EnvConfig = config_of(env)
@@ -382,7 +384,7 @@ class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     :param env: a ``PumaImpedance-v0`` env (``gym.make``), with its time limit.
     :param base: a registered controller name, ``None``/``"none"`` or a policy object (see :func:`make_base`).
     :param scale: residual authority (V), scalar or (6,); default 15 V with a base, ``v_max`` without.
-    :param action_repeat: env steps per agent step (>= 1); default 10 (100 Hz).
+    :param action_repeat: env steps per agent step, 1 (1 kHz) to :data:`MAX_ACTION_REPEAT` (50 Hz); default 10 (100 Hz).
     :param base_kwargs: overrides for a base given by name.
     """
 

@@ -46,7 +46,7 @@ from puma_impedance_env.config import EnvConfig
 
 from .envs import EVAL_CALLBACK_SEED, MAX_EVAL_CALLBACK_EPISODES, MAX_TRAINING_SEED, SeedCycle, condition_kwargs, make_residual_env
 from .hyperparams import ALGORITHMS, check_hyperparameters, load_hyperparams
-from .residual import BASE_NAMES, REWARD_TERMS
+from .residual import BASE_NAMES, MAX_ACTION_REPEAT, REWARD_TERMS
 
 __all__ = [
     "RUN_OUTPUTS",
@@ -66,8 +66,6 @@ __all__ = [
 #: what a run directory holds (replaced by ``overwrite`` once a new run has started)
 RUN_OUTPUTS: tuple[str, ...] = ("run.json", "model.zip", "checkpoints", "best", "eval", "monitor", "tb")
 
-#: the largest ``action_repeat`` of a training run (the agent at 50 Hz; 1 is the env's 1 kHz)
-MAX_ACTION_REPEAT = 20
 #: bounds of a run's counts (beyond them a value is a typo; agent steps up to MAX_COUNT, 1e10: years here)
 MAX_ENVS = 4096
 MAX_THREADS = 1024
@@ -443,7 +441,7 @@ def _plan(config: TrainConfig) -> _Plan:
         wrapper_kwargs["action_repeat"] = int(config.action_repeat)
     wrapper_kwargs.setdefault("action_repeat", 10)
     repeat = wrapper_kwargs["action_repeat"]
-    if isinstance(repeat, bool) or not isinstance(repeat, int) or not 1 <= repeat <= MAX_ACTION_REPEAT:
+    if isinstance(repeat, bool) or not isinstance(repeat, int) or not 1 <= repeat <= MAX_ACTION_REPEAT:  # (before --out)
         raise ValueError(f"action_repeat must be an integer in [1, {MAX_ACTION_REPEAT}] (env steps per agent step), "
                          f"got {repeat!r}")  # fmt: skip
     env_kwargs = condition_kwargs("randomized" if config.randomize else "nominal")

@@ -119,6 +119,10 @@ def test_bad_parameters_and_actions_raise() -> None:
         ResidualWrapper(env, "fs", action_repeat=0)
     with pytest.raises(ValueError, match="action_repeat"):
         ResidualWrapper(env, "fs", action_repeat=2.5)
+    for repeat in (21, 10**12):  # (the interface's range, 50 Hz to 1 kHz, named in the message)
+        with pytest.raises(ValueError, match=r"action_repeat \(env steps per agent step\) must be an integer in \[1, 20\]"):
+            ResidualWrapper(env, "fs", action_repeat=repeat)
+    assert ResidualWrapper(env, "fs", action_repeat=np.int64(20)).action_repeat == 20
     with pytest.raises(ValueError, match="base"):
         ResidualWrapper(env, object())
     for scale in ("15", True, 1e300, np.nan):  # (the env's rule: real numbers, each in its range)
