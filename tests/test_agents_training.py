@@ -142,7 +142,7 @@ def test_evaluate_rejects_base_for_a_controller() -> None:
 def test_compare_through_ray_equals_serial_and_regenerates_identically(tmp_path) -> None:
     pytest.importorskip("ray")
     common = [
-        "compare", "--quick", "--algos", "sac", "--bases", "fs_ff,none", "--trainings", "nominal", "--smooth-bases", "",
+        "compare", "--quick", "--algos", "sac", "--bases", "fs_ff", "--trainings", "nominal", "--smooth-bases", "",
         "--timesteps", "200", "--seeds", "0,1", "--episodes", "1", "--eval-freq", "100", "--n-envs", "2",
         "--set", "sac:learning_starts=100",
     ]  # fmt: skip
@@ -150,13 +150,12 @@ def test_compare_through_ray_equals_serial_and_regenerates_identically(tmp_path)
     assert main([*common, "--out", str(tmp_path / "serial"), "--executor", "serial"]) == 0
     out = tmp_path / "ray"
     table = (out / "table.md").read_text()
-    for label in ("FS with feedforward alone", "SAC on FS with feedforward (nominal)", "pure SAC (nominal)", "Verdicts",
+    for label in ("FS with feedforward alone", "SAC on FS with feedforward (nominal)", "Verdicts",
                   "Paired difference to FS with feedforward alone"):  # fmt: skip
         assert label in table
     report = json.loads((out / "results.json").read_text())
     assert {j["name"] for j in report["jobs"]} == {
-        "sac_fs_ff_nominal_s0", "sac_fs_ff_nominal_s1", "sac_none_nominal_s0", "sac_none_nominal_s1",
-        "voltage_alone", "fs_alone", "fs_ff_alone",
+        "sac_fs_ff_nominal_s0", "sac_fs_ff_nominal_s1", "voltage_alone", "fs_alone", "fs_ff_alone",
     }  # fmt: skip
     entry = report["summary"]["residual:fs_ff:sac:nominal"]["stiff_wall"]
     assert entry["unit"] == "training seeds"

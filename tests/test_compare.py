@@ -92,6 +92,7 @@ def test_policy_names_carry_kind_base_algorithm_training():
     assert policy_name("residual", "voltage", "sac", "nominal", "smooth") == "residual:voltage:sac:nominal:smooth"
     assert policy_label("residual:fs_ff:td3:randomized") == "TD3 on FS with feedforward (randomized)"
     assert policy_label("base:fs") == "FS alone"
+    assert policy_label("pure:none:sac:nominal") == "pure SAC (nominal)"
 
 
 def test_held_out_conditions_are_the_issue_s_plants():
