@@ -217,6 +217,40 @@ IMPEDANCE_LIMITS: dict[str, tuple[float, float, str]] = {
 
 #: the discretizations computed so far: (mass, damping, stiffness bytes, dt) -> (Phi, Gamma)
 _DISCRETIZATIONS: dict[tuple[bytes, bytes, bytes, float], tuple[np.ndarray, np.ndarray]] = {}
+#: how far (relative, in the units of ``[e, dt e']``) the matrix exponential of an axis may stray from its
+#: closed form before the discretization is refused as not representable
+DISCRETIZATION_TOLERANCE = 1e-8
+
+
+def mass_spring_damper_transition(mass: float, damping: float, stiffness: float, t: float) -> np.ndarray:
+    """``exp(A t)`` of ``A = [[0, 1], [-K/M, -B/M]]`` (one axis of (17) with ``M > 0``) in closed form, (2, 2).
+
+    From the roots of ``M s^2 + B s + K``: ``exp(A t) = c0 I + c1 A`` with, for real roots (the slow one
+    ``s2 = K / q``, the fast one ``s1 = q / M``, ``q = -(B + sqrt(B^2 - 4 M K)) / 2``: no cancellation),
+    ``c1 = exp(s2 t) expm1((s1 - s2) t) / (s1 - s2)`` and ``c0 = exp(s2 t) - s2 c1``, and for complex roots
+    ``a +- i w``, ``c1 = exp(a t) sin(w t) / w`` and ``c0 = exp(a t) (cos(w t) - a sin(w t) / w)``.  It stays
+    accurate where the scaling of a general matrix exponential does not (time constants many orders below ``t``):
+    :meth:`TargetImpedance.discretize` checks the exponential against it.
+    """
+    m, b, k = float(mass), float(damping), float(stiffness)
+    a = np.array([[0.0, 1.0], [-k / m, -b / m]])
+    disc = b * b - 4.0 * m * k
+    if disc >= 0.0:
+        root = math.sqrt(disc)
+        q = -0.5 * (b + root)
+        slow = k / q if q != 0.0 else 0.0
+        gap = -root / m  # (fast - slow)
+        decay = math.exp(slow * t)
+        c1 = decay * (t if gap == 0.0 else math.expm1(gap * t) / gap)
+        c0 = decay - slow * c1
+    else:
+        w = 0.5 * math.sqrt(-disc) / m
+        alpha = -0.5 * b / m
+        decay = math.exp(alpha * t)
+        sinc = math.sin(w * t) / w
+        c1 = decay * sinc
+        c0 = decay * (math.cos(w * t) - alpha * sinc)
+    return c0 * np.eye(2) + c1 * a
 
 
 @dataclass(frozen=True, eq=False)
@@ -247,9 +281,11 @@ class TargetImpedance:
         held over the period.  Axes with ``M_R = 0`` follow the first-order law
         ``B_R e' + K_R e = -F``; their ``e'`` is the algebraic value with the held force.
 
-        :raises ValueError: naming ``target_impedance`` if the discretization is not finite
-            or not stable (time constants far below ``dt`` that the matrix exponential cannot
-            represent, e.g. a tiny mass with a large damping or stiffness).
+        :raises ValueError: naming ``target_impedance`` if the discretization is not finite,
+            not stable, or not accurate: time constants far below ``dt`` that the matrix
+            exponential cannot represent (e.g. a tiny mass with a large damping or stiffness), found
+            where an axis's exponential strays from :func:`mass_spring_damper_transition` by more
+            than :data:`DISCRETIZATION_TOLERANCE`.
         """
         dt = real_number(dt, "control_period", positive=True, unit="s")
         key = (self.mass.tobytes(), self.damping.tobytes(), self.stiffness.tobytes(), dt)
@@ -264,14 +300,15 @@ class TargetImpedance:
                     self._discretize_axis(i, dt, phi, gam)
                 finite = bool(np.isfinite(phi).all() and np.isfinite(gam).all())
                 stable = finite and float(np.max(np.abs(np.linalg.eigvals(phi)))) <= 1.0 + 1e-9
+                accurate = stable and all(self._axis_accurate(i, dt, phi) for i in range(6))
             except (ArithmeticError, ValueError, np.linalg.LinAlgError):
-                finite = stable = False
-        if not stable:
+                finite = stable = accurate = False
+        if not accurate:
+            problem = "not accurate (the matrix exponential cannot represent it)" if stable else "not stable" if finite else "not finite"
             raise ValueError(
                 f"target_impedance (mass {self.mass.tolist()}, damping {self.damping.tolist()}, stiffness "
                 f"{self.stiffness.tolist()}): the exact discretization over control_period = {dt:g} s is "
-                f"{'not stable' if finite else 'not finite'}; use a larger mass (or 0 for a first-order axis) "
-                "or a smaller damping and stiffness"
+                f"{problem}; use a larger mass (or 0 for a first-order axis) or a smaller damping and stiffness"
             )
         if len(_DISCRETIZATIONS) >= 64:
             _DISCRETIZATIONS.clear()
@@ -296,6 +333,16 @@ class TargetImpedance:
             # e'+ = -(K e+ + F) / b
             phi[6 + i, i] = -k / b * decay
             gam[6 + i, i] = -k / b * gam[i, i] - 1.0 / b
+
+    def _axis_accurate(self, i: int, dt: float, phi: np.ndarray) -> bool:
+        """Whether axis ``i``'s block of ``Phi`` is its closed form to :data:`DISCRETIZATION_TOLERANCE` (first-order
+        axes are closed forms already)."""
+        if self.mass[i] == 0:
+            return True
+        scale = np.array([1.0, dt])  # (in the units of [e, dt e'])
+        block = phi[np.ix_([i, 6 + i], [i, 6 + i])] * scale[:, None] / scale[None, :]
+        exact = mass_spring_damper_transition(self.mass[i], self.damping[i], self.stiffness[i], dt) * scale[:, None] / scale[None, :]
+        return bool(np.all(np.abs(block - exact) <= DISCRETIZATION_TOLERANCE * (1.0 + np.abs(exact))))
 
     def equilibrium_force(self, desired_x: float, wall_position: float, wall_stiffness: float) -> float:
         """Steady contact force (N) on the wall when ``x = x_t`` and ``x_d`` rests at ``desired_x`` (m).
