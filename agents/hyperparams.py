@@ -66,10 +66,14 @@ def _literal_call(text: str, what: str) -> Any:
 
 
 def _schedule(value: Any, name: str) -> float | Callable[[float], float]:
-    """A number, or ``"lin_<start>"`` (linear from ``start`` to 0 over the training); positive and finite."""
+    """A number, or ``"lin_<start>"`` (linear from ``start`` to 0 over the training); positive and finite.
+
+    A number may come as text (PyYAML reads ``1e-3``, without a dot, as the string ``"1e-3"``): it stays a constant.
+    """
     if callable(value):
         return value
-    text = value[4:] if isinstance(value, str) and value.startswith("lin_") else value
+    linear = isinstance(value, str) and value.startswith("lin_")
+    text = value[4:] if linear else value
     try:
         if isinstance(text, bool):
             raise TypeError
@@ -78,7 +82,7 @@ def _schedule(value: Any, name: str) -> float | Callable[[float], float]:
         raise ValueError(f"{name} must be a positive number or 'lin_<positive number>', got {value!r}") from None
     if not (math.isfinite(start) and start > 0.0):
         raise ValueError(f"{name} must be a positive number or 'lin_<positive number>', got {value!r}")
-    if isinstance(value, str):
+    if linear:
         return lambda progress_remaining: progress_remaining * start
     return start
 
