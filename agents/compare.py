@@ -31,8 +31,8 @@ differences ``"difference_to_base"`` (policy - its base alone), ``"difference_to
 FS with feedforward alone) and, for a randomized-trained one, ``"difference_to_nominal_training"``
 (policy - the same configuration trained nominal, seed by seed), all on the same episodes.
 ``learning_curves[policy]`` holds the evaluation return against agent steps (mean and CI over
-seeds, the seeds it averages) and where it plateaus (the step and its status); ``verdicts`` the answers to the study's questions with their
-evidence.  No wall clock: timings go to ``timings/`` (``timings.json`` and the learning curves
+seeds, the seeds it averages) and where it plateaus (the step and its status); ``verdicts`` the
+answers to the study's questions with their evidence.  No wall clock: timings go to ``timings/`` (``timings.json`` and the learning curves
 against wall-clock time), the run's timing record, which differs from run to run as
 ``docs/bench/`` does; every other file regenerates identically.
 

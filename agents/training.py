@@ -440,10 +440,8 @@ def _plan(config: TrainConfig) -> _Plan:
     if config.action_repeat is not None:
         wrapper_kwargs["action_repeat"] = int(config.action_repeat)
     wrapper_kwargs.setdefault("action_repeat", 10)
-    repeat = wrapper_kwargs["action_repeat"]
-    if isinstance(repeat, bool) or not isinstance(repeat, int) or not 1 <= repeat <= MAX_ACTION_REPEAT:  # (before --out)
-        raise ValueError(f"action_repeat must be an integer in [1, {MAX_ACTION_REPEAT}] (env steps per agent step), "
-                         f"got {repeat!r}")  # fmt: skip
+    # (the hyperparameter file's value too, checked before --out is made)
+    wrapper_kwargs["action_repeat"] = bounded_integer(wrapper_kwargs["action_repeat"], "action_repeat", 1, MAX_ACTION_REPEAT)
     env_kwargs = condition_kwargs("randomized" if config.randomize else "nominal")
     if config.voltage_rate > 0.0:
         env_kwargs["reward_weights"] = {"voltage_rate": config.voltage_rate}
