@@ -58,6 +58,7 @@ import numpy as np
 from controllers.experiments.jobs import run_jobs
 from controllers.experiments.options import MAX_COUNT, MAX_EPISODES
 from puma_impedance_env.reporting import Estimate, mean_ci
+from puma_impedance_env.validation import integer
 
 from .envs import (
     CONDITION_SPECS,
@@ -258,10 +259,10 @@ class CompareConfig:
             raise ValueError("compare needs at least one algorithm, one seed and one base")
         if self.bases and not self.trainings:
             raise ValueError("compare needs at least one training condition")
-        from .training import MAX_ENVS, bounded_integer, check_overrides  # (SB3: only once a study is configured)
+        from .training import MAX_ENVS, check_overrides  # (SB3: only once a study is configured)
 
         # (in [0, MAX_TRAINING_SEED]: apart from the evaluation seeds)
-        self.seeds = tuple(bounded_integer(s, "seeds", 0, MAX_TRAINING_SEED) for s in self.seeds)
+        self.seeds = tuple(integer(s, "seeds", minimum=0, maximum=MAX_TRAINING_SEED) for s in self.seeds)
         if len(set(self.seeds)) != len(self.seeds):
             raise ValueError(f"training seeds must be distinct, got {self.seeds}")
         if self.executor not in ("ray", "serial"):
@@ -276,9 +277,9 @@ class CompareConfig:
             missing = [a for a in self.algos if a not in table]
             if missing:
                 raise ValueError(f"{name} needs a value for {missing}")
-            setattr(self, name, {a: bounded_integer(table[a], f"{name}[{a!r}]", 1, MAX_COUNT) for a in self.algos})
+            setattr(self, name, {a: integer(table[a], f"{name}[{a!r}]", minimum=1, maximum=MAX_COUNT) for a in self.algos})
         for name, maximum in (("episodes", MAX_EPISODES), ("n_envs", MAX_ENVS), ("eval_episodes", MAX_EVAL_CALLBACK_EPISODES)):
-            setattr(self, name, bounded_integer(getattr(self, name), name, 1, maximum))
+            setattr(self, name, integer(getattr(self, name), name, minimum=1, maximum=maximum))
         if not isinstance(self.overrides, dict) or any(a not in GRID_ALGOS for a in self.overrides):
             raise ValueError(f"overrides must map algorithms ({', '.join(GRID_ALGOS)}) to hyperparameters, got {self.overrides!r}")
 
@@ -287,7 +288,7 @@ class CompareConfig:
                 raise ValueError(f"overrides[{algo!r}] must map hyperparameters to values, got {values!r}")
             check_overrides(algo, values)
         if self.num_cpus is not None:
-            self.num_cpus = bounded_integer(self.num_cpus, "num_cpus", 1, MAX_COUNT)
+            self.num_cpus = integer(self.num_cpus, "num_cpus", minimum=1, maximum=MAX_COUNT)
 
     def jobs(self) -> list["Job"]:
         """Training jobs first (the long ones), algorithm by algorithm in the order of ``algos``, then the classical

@@ -28,6 +28,7 @@ from controllers.registry import CONTROLLERS, make_controller
 from .residual import ResidualPolicy
 from puma_impedance_env.reporting import Estimate, mean_ci
 from puma_impedance_env.reporting import markdown_table as _markdown_table
+from puma_impedance_env.validation import integer
 
 __all__ = [
     "TABLE_METRICS",
@@ -115,8 +116,7 @@ def evaluate_episodes(
         FS episode), and a torch agent answers a batch with its own rounding; the metrics agree to
         about 1e-5 relative); ``False``: one single env, episode after episode.
     """
-    if isinstance(episodes, bool) or int(episodes) != episodes or episodes < 1:
-        raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
+    episodes = integer(episodes, "episodes", minimum=1)
     kwargs = condition_kwargs(condition)
     seeds = [HELD_OUT_SEED + int(seed) + j for j in range(int(episodes))]
     if batched:

@@ -43,6 +43,7 @@ import numpy as np
 
 from controllers.experiments.options import MAX_COUNT
 from puma_impedance_env.config import EnvConfig
+from puma_impedance_env.validation import integer
 
 from .envs import EVAL_CALLBACK_SEED, MAX_EVAL_CALLBACK_EPISODES, MAX_TRAINING_SEED, SeedCycle, condition_kwargs, make_residual_env
 from .hyperparams import ALGORITHMS, check_hyperparameters, load_hyperparams
@@ -60,7 +61,6 @@ __all__ = [
     "DEFAULT_INFO_KEYWORDS",
     "VEC_ENVS",
     "MAX_ACTION_REPEAT",
-    "bounded_integer",
 ]
 
 #: what a run directory holds (replaced by ``overwrite`` once a new run has started)
@@ -155,15 +155,15 @@ class TrainConfig:
         for name, maximum in (("timesteps", MAX_COUNT), ("n_envs", MAX_ENVS), ("action_repeat", MAX_ACTION_REPEAT)):
             value = getattr(self, name)
             if value is not None:
-                setattr(self, name, bounded_integer(value, name, 1, maximum))
+                setattr(self, name, integer(value, name, minimum=1, maximum=maximum))
         rate = self.voltage_rate
         if isinstance(rate, bool) or not isinstance(rate, (int, float, np.floating, np.integer)) or not 0 <= rate < np.inf:
             raise ValueError(f"voltage_rate must be a finite number >= 0 (reward weight), got {rate!r}")
         self.voltage_rate = float(rate)
         for name, maximum in (("eval_freq", MAX_COUNT), ("eval_episodes", MAX_EVAL_CALLBACK_EPISODES), ("torch_threads", MAX_THREADS)):
-            setattr(self, name, bounded_integer(getattr(self, name), name, 1, maximum))
+            setattr(self, name, integer(getattr(self, name), name, minimum=1, maximum=maximum))
         for name, maximum in (("checkpoint_freq", MAX_COUNT), ("seed", MAX_TRAINING_SEED), ("verbose", 2)):
-            setattr(self, name, bounded_integer(getattr(self, name), name, 0, maximum))
+            setattr(self, name, integer(getattr(self, name), name, minimum=0, maximum=maximum))
         if self.scale is not None:
             from .residual import ResidualAction
 
@@ -171,13 +171,6 @@ class TrainConfig:
         if not isinstance(self.overrides, dict) or not all(isinstance(k, str) for k in self.overrides):
             raise ValueError(f"overrides must be a dict of hyperparameter names to values, got {self.overrides!r}")
 
-
-def bounded_integer(value: Any, name: str, minimum: int, maximum: int) -> int:
-    """``value`` as an int in ``[minimum, maximum]``, or a ``ValueError`` naming ``name`` and the range (a run's and a
-    study's settings)."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not minimum <= value <= maximum:
-        raise ValueError(f"{name} must be an integer in [{minimum}, {maximum:,}], got {value!r}")
-    return int(value)
 
 
 @dataclass
@@ -441,7 +434,7 @@ def _plan(config: TrainConfig) -> _Plan:
         wrapper_kwargs["action_repeat"] = int(config.action_repeat)
     wrapper_kwargs.setdefault("action_repeat", 10)
     # (the hyperparameter file's value too, checked before --out is made)
-    wrapper_kwargs["action_repeat"] = bounded_integer(wrapper_kwargs["action_repeat"], "action_repeat", 1, MAX_ACTION_REPEAT)
+    wrapper_kwargs["action_repeat"] = integer(wrapper_kwargs["action_repeat"], "action_repeat", minimum=1, maximum=MAX_ACTION_REPEAT)
     env_kwargs = condition_kwargs("randomized" if config.randomize else "nominal")
     if config.voltage_rate > 0.0:
         env_kwargs["reward_weights"] = {"voltage_rate": config.voltage_rate}

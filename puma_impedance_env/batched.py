@@ -33,6 +33,7 @@ from .contact import wall_force_batch
 from .integration import CONTACT_MARGIN, WORK_SLOTS, PeriodCoefficients, check_period, contact_substeps_batch, period_coefficients
 from .kinematics import BatchedKinematics
 from .plant import PlantParameters, configure_model, reach_bound
+from .validation import integer
 
 if TYPE_CHECKING:  # pragma: no cover
     from .arm import PumaArm
@@ -375,12 +376,8 @@ class BatchedPlant:
         num_threads: int = 1,
         contact_aware: bool = True,
     ) -> None:
-        if int(batch) != batch or batch < 1:
-            raise ValueError(f"num_envs must be an integer >= 1, got {batch!r}")
-        if int(num_threads) != num_threads or num_threads < 1:
-            raise ValueError(f"num_threads must be an integer >= 1, got {num_threads!r}")
-        self.batch = n = int(batch)
-        self.num_threads = int(num_threads)
+        self.batch = n = integer(batch, "num_envs", minimum=1)
+        self.num_threads = integer(num_threads, "num_threads", minimum=1)
         self.arm = arm
         self.model = arm.model.copy()
         self._nominal_inertias = [self.model.inertias[i].copy() for i in range(self.model.njoints)]

@@ -63,6 +63,8 @@ from typing import TYPE_CHECKING, Any, Callable, NamedTuple, Protocol
 import numpy as np
 import pinocchio as pin
 
+from .validation import integer
+
 if TYPE_CHECKING:  # pragma: no cover
     from .motors import MotorParameters
 
@@ -189,9 +191,8 @@ def check_period(dt: float, substeps: int) -> tuple[float, int, float]:
     """
     if not (math.isfinite(dt) and dt > 0):
         raise ValueError(f"control_period must be finite and > 0 s, got {dt!r}")
-    if int(substeps) != substeps or substeps < 1:
-        raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
-    return float(dt), int(substeps), float(dt) / int(substeps)
+    substeps = integer(substeps, "substeps", minimum=1)
+    return float(dt), substeps, float(dt) / substeps
 
 
 class PeriodCoefficients(NamedTuple):

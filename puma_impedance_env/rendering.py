@@ -24,6 +24,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
+from .validation import integer
+
 if TYPE_CHECKING:  # pragma: no cover
     from .arm import PumaArm
     from .task import CircleTrajectory
@@ -58,9 +60,7 @@ def check_render_every(render_every: Any, dt: float) -> int:
     """``render_every`` (``None`` for :func:`default_render_every`) as a validated integer >= 1."""
     if render_every is None:
         return default_render_every(dt)
-    if isinstance(render_every, bool) or not isinstance(render_every, (int, np.integer)) or render_every < 1:
-        raise ValueError(f"render_every must be an integer >= 1 or None, got {render_every!r}")
-    return int(render_every)
+    return integer(render_every, "render_every (or None)", minimum=1)
 
 
 class PumaRenderer:

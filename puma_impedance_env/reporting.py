@@ -11,6 +11,8 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
+from .validation import integer
+
 __all__ = [
     "Estimate",
     "mean_ci",
@@ -145,8 +147,8 @@ def write_json(path: Path, payload: Any, significant: int | None = None) -> None
         Ten keep a deterministic run's file the same on CPUs whose floating-point kernels (BLAS,
         SIMD trigonometry) round differently (the reproduction's 4 s episodes move in later digits).
     """
-    if significant is not None and not 1 <= significant <= 17:
-        raise ValueError(f"significant must be an integer in [1, 17] or None, got {significant!r}")
+    if significant is not None:
+        significant = integer(significant, "significant (or None)", minimum=1, maximum=17)
     path.write_text(json.dumps(_strict(payload, significant), indent=2, sort_keys=False, allow_nan=False) + "\n")
 
 

@@ -206,9 +206,11 @@ def real_pair(
 def integer(value: Any, name: str, *, minimum: int, maximum: int | None = None) -> int:
     """``value`` as an int within ``[minimum, maximum]``, or a ``ValueError`` naming ``name`` and the range.
 
-    Integers only (``bool`` and floats are refused, even integral ones such as ``2.0``).
+    Integers only (``bool`` and floats are refused, even integral ones such as ``2.0``). Bounds of five digits and
+    more are written with thousands separators (``[1, 10,000,000,000]``).
     """
-    allowed = f"an integer >= {minimum}" if maximum is None else f"an integer in [{minimum}, {maximum}]"
+    low, high = (f"{n:,}" if n is not None and abs(n) >= 10_000 else str(n) for n in (minimum, maximum))
+    allowed = f"an integer >= {low}" if maximum is None else f"an integer in [{low}, {high}]"
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
         raise ValueError(f"{name} must be {allowed}; got {_shown(value)} ({type(value).__name__})")
     n = int(value)

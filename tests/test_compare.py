@@ -72,7 +72,7 @@ def test_counts_and_seeds_are_integers_within_their_bounds(tmp_path):
     from controllers.experiments.options import MAX_COUNT
 
     for kwargs, match in (
-        ({"seeds": (0.5, 1)}, r"seeds must be an integer in \[0, 99,999\], got 0.5"),
+        ({"seeds": (0.5, 1)}, r"seeds must be an integer in \[0, 99,999\]; got 0.5"),
         ({"seeds": (MAX_TRAINING_SEED + 1,)}, r"seeds must be an integer in \[0, 99,999\]"),
         ({"seeds": ("1",)}, "seeds"), ({"seeds": (True,)}, "seeds"),
         ({"timesteps": {"sac": 10**11, "td3": 1, "ppo": 1}}, r"timesteps\['sac'\] must be an integer in \[1, 10,000,000,000\]"),

@@ -557,3 +557,42 @@ def test_a_signal_reason_names_every_signal_beyond_the_float32_range() -> None:
     reason = nonfinite_signal_reason(signals, dict.fromkeys(REWARD_TERMS, 0.0))
     named = reason.split(": ", 1)[1].split(" (")[0].split(", ")
     assert named == ["x", "dx"], reason
+
+
+def _refusal(call):
+    with pytest.raises(ValueError) as raised:
+        call()
+    return str(raised.value)
+
+
+@pytest.mark.parametrize("value", [2.0, True, "2", -1])
+def test_every_integer_setting_follows_one_rule(tmp_path, value):
+    """Integral floats, bools, numeric strings and values below range are refused in the same words everywhere: the
+    env's and the vector env's keywords, the renderer, the JSON writer, the evaluation, the robustness study, a
+    training run and a compare study (each message names its parameter and its range)."""
+    from agents.compare import CompareConfig
+    from agents.evaluation import evaluate_episodes, policy_factory
+    from agents.training import TrainConfig
+    from controllers.experiments.robustness import run_robustness
+    from puma_impedance_env.integration import check_period
+    from puma_impedance_env.rendering import check_render_every
+    from puma_impedance_env.reporting import write_json
+    from puma_impedance_env.vector_env import PumaImpedanceVectorEnv
+
+    _, fs = policy_factory("fs")
+    cases = {
+        "substeps": lambda: check_period(1e-3, value),
+        "num_envs": lambda: PumaImpedanceVectorEnv(num_envs=value),
+        "render_every (or None)": lambda: check_render_every(value, 1e-3),
+        "significant (or None)": lambda: write_json(tmp_path / "x.json", {}, significant=value),
+        "episodes": lambda: evaluate_episodes(fs, value, 0, "nominal"),
+        "chunk_size": lambda: run_robustness(tmp_path / "r", episodes=1, chunk_size=value),
+        "range_bins": lambda: run_robustness(tmp_path / "r", episodes=1, range_bins=value),
+        "seed": lambda: TrainConfig(out=tmp_path / "t", algo="sac", base="fs", seed=value),
+        "seeds": lambda: CompareConfig(out=tmp_path / "c", seeds=(value,)),
+    }
+    for name, call in cases.items():
+        message = _refusal(call)
+        assert message.startswith(f"{name} must be an integer "), (name, message)
+        assert f"got {value!r}" in message, (name, message)
+    assert not (tmp_path / "r").exists() and not (tmp_path / "t").exists() and not (tmp_path / "c").exists()

@@ -54,6 +54,7 @@ from puma_impedance_env.reporting import (
     rank_correlation,
     write_json,
 )
+from puma_impedance_env.validation import integer
 
 from ..registry import CONTROLLERS, make_controller
 from .jobs import EXECUTORS, run_jobs
@@ -332,12 +333,10 @@ def run_robustness(
     """
     from puma_impedance_env import DomainRandomization, SensorNoise
 
-    if episodes < 1:
-        raise ValueError(f"episodes must be >= 1, got {episodes}")
-    if chunk_size < 1:
-        raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
-    if isinstance(range_bins, bool) or not isinstance(range_bins, int) or range_bins < 1:
-        raise ValueError(f"range_bins must be an integer >= 1, got {range_bins!r}")
+    episodes = integer(episodes, "episodes", minimum=1)
+    seed = integer(seed, "seed", minimum=0)
+    chunk_size = integer(chunk_size, "chunk_size", minimum=1)
+    range_bins = integer(range_bins, "range_bins", minimum=1)
     range_bins = min(range_bins, episodes)  # (the groups are of at least one episode; the record says how many)
     if noise not in NOISE_SETTINGS:
         raise ValueError(f"noise must be 'off', 'on' or 'both', got {noise!r}")
