@@ -34,7 +34,7 @@ from gymnasium import spaces
 from controllers.registry import CONTROLLERS, make_controller
 import puma_impedance_env as pe
 from puma_impedance_env import EnvConfig, config_of
-from puma_impedance_env.core import REWARD_TERMS
+from puma_impedance_env.core import REWARD_TERMS, action_space, observation_space
 from puma_impedance_env.evaluation import Policy
 from puma_impedance_env.rendering import render_fps_of
 from puma_impedance_env.validation import integer, real_array
@@ -523,9 +523,8 @@ class ResidualPolicy:
         self.num_envs = n
         self.rule = ResidualRule(env, base, scale, action_repeat, n, base_kwargs)
         self.deterministic = bool(deterministic)
-        v = self.rule.config.motor.v_max
-        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(67,), dtype=np.float32)
-        self.action_space = spaces.Box(-v, v, shape=(6,), dtype=np.float32)
+        self.observation_space = observation_space()
+        self.action_space = action_space(self.rule.config.motor.v_max)
         self._count = np.zeros(n, dtype=np.int64)
         self.reset()
 

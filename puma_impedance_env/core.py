@@ -28,6 +28,7 @@ from dataclasses import dataclass, fields
 from typing import Any, Sequence
 
 import numpy as np
+from gymnasium import spaces
 
 from .kinematics import wrap_angle, wrap_angles
 from .validation import coerce_dataclass, real_number
@@ -38,6 +39,8 @@ __all__ = [
     "OBS_SIZE",
     "SIGNAL_NAMES",
     "layout_index",
+    "observation_space",
+    "action_space",
     "RewardWeights",
     "REWARD_TERMS",
     "reward_terms",
@@ -96,6 +99,18 @@ OBS_INDEX: dict[str, slice] = layout_index(OBSERVATION_LAYOUT)
 OBS_SIZE: int = sum(size for _, size in OBSERVATION_LAYOUT)
 #: names of the signals, in layout order.
 SIGNAL_NAMES: tuple[str, ...] = tuple(name for name, _ in OBSERVATION_LAYOUT)
+
+
+def observation_space() -> spaces.Box:
+    """One env's observation space: the :data:`OBS_SIZE` signals of :data:`OBSERVATION_LAYOUT`, float32, unbounded."""
+    return spaces.Box(-np.inf, np.inf, shape=(OBS_SIZE,), dtype=np.float32)
+
+
+def action_space(v_max: float) -> spaces.Box:
+    """One env's action space: six armature voltages (V) within the amplifier's rails ``+-v_max``, float32."""
+    return spaces.Box(-v_max, v_max, shape=(6,), dtype=np.float32)
+
+
 assert OBSERVATION_LAYOUT[0] == ("time", 1) and all(size == 6 for _, size in OBSERVATION_LAYOUT[1:])
 assert OBS_INDEX["x"].stop == OBS_INDEX["dx"].start and OBS_INDEX["q"].stop == OBS_INDEX["dq"].start
 

@@ -13,12 +13,11 @@ from typing import Any, Sequence
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
 from .arm import PAPER_INITIAL_JOINT_POSITIONS, PUMA560_LINKS, DHLink, PumaArm
 from .config import DEFAULTS, ConfigParameters, EnvConfig
-from .core import OBS_INDEX, OBS_SIZE, RENDER_MODES, SIGNAL_NAMES, RewardWeights, check_action, check_render_mode
+from .core import OBS_INDEX, RENDER_MODES, SIGNAL_NAMES, RewardWeights, action_space, check_action, check_render_mode, observation_space
 from .motors import MotorParameters
 from .plant import ElectromechanicalPlant, EnergyMeter, PlantParameters
 from .randomization import DomainRandomization, SensorNoise
@@ -245,9 +244,8 @@ class PumaImpedanceEnv(ConfigParameters, gym.Env[np.ndarray, np.ndarray]):
         self.metadata = dict(type(self).metadata, render_fps=render_fps_of(self.config.dt))
         self.simulator = Simulator(self.config)
         """The simulation kernel (:class:`~.simulator.Simulator`): its handles are the plant, arm, ..."""
-        v = self.config.motor.v_max
-        self.action_space = spaces.Box(-v, v, shape=(6,), dtype=np.float32)
-        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(OBS_SIZE,), dtype=np.float32)
+        self.action_space = action_space(self.config.motor.v_max)
+        self.observation_space = observation_space()
         self.obs_index: dict[str, slice] = dict(OBS_INDEX)
         """name -> slice of the observation."""
         self.renderer = PumaRenderer(

@@ -31,6 +31,7 @@ from typing import Any
 import gymnasium as gym
 
 from .config import EnvConfig
+from .core import action_space, observation_space
 
 __all__ = ["config_of"]
 
@@ -73,6 +74,25 @@ def _check_single(env: Any) -> EnvConfig:
         if why is not None:
             raise ValueError(f"the env is wrapped in {type(layer).__name__}, which cannot be used here: {why}")
         layer = layer.env
+    return config
+
+
+def _check_out_of_process(layer: Any, where: str, single_spaces: tuple[Any, Any]) -> EnvConfig:
+    """The config of sub-envs in other processes: the wrapper stacks their Gymnasium specs record checked, and the
+    sub-envs' spaces (``single_spaces``: observation, action), as the vector env reports them, compared with the env's."""
+    _check_specs(layer, where)
+    config = _same(layer.get_attr("config"), where)
+    observations, actions = single_spaces
+    wrappers = list(dict.fromkeys(w.name for spec in layer.get_attr("spec") for w in spec.additional_wrappers))
+    clipped = "ClipAction" in wrappers
+    expected = action_space(config.motor.v_max)
+    if observations != observation_space() or not (
+        actions == expected or (clipped and isinstance(actions, gym.spaces.Box) and actions.shape == expected.shape)
+    ):  # (ClipAction widens the action space to all reals by design and clips to the env's)
+        raise ValueError(
+            f"{where}: a wrapper of the sub-envs ({', '.join(wrappers) or 'none recorded'}) changes the observation or "
+            f"action space (observations {observations}, actions {actions}; the env's: {observation_space()}, {expected})"
+        )
     return config
 
 
@@ -142,8 +162,7 @@ def _sb3_config(venv: Any) -> EnvConfig:
     if isinstance(layer, DummyVecEnv):
         return _same((_check_single(env) for env in layer.envs), "DummyVecEnv")
     if isinstance(layer, SubprocVecEnv):
-        _check_specs(layer, "SubprocVecEnv")
-        return _same(layer.get_attr("config"), "SubprocVecEnv")
+        return _check_out_of_process(layer, "SubprocVecEnv", (layer.observation_space, layer.action_space))
     venv_inner = getattr(layer, "venv", None)
     config = getattr(venv_inner, "config", None)
     if isinstance(config, EnvConfig) and layer.observation_space == venv_inner.single_observation_space:
@@ -177,8 +196,7 @@ def _gym_vector_config(venv: gym.vector.VectorEnv) -> EnvConfig:
     if isinstance(layer, SyncVectorEnv):
         return _same((_check_single(env) for env in layer.envs), "SyncVectorEnv")
     if isinstance(layer, AsyncVectorEnv):
-        _check_specs(layer, "AsyncVectorEnv")
-        return _same(layer.get_attr("config"), "AsyncVectorEnv")
+        return _check_out_of_process(layer, "AsyncVectorEnv", (layer.single_observation_space, layer.single_action_space))
     config = getattr(layer, "config", None)
     if isinstance(config, EnvConfig):
         return config  # PumaImpedanceVectorEnv

@@ -25,7 +25,7 @@ from gymnasium.vector.utils import batch_space
 from .arm import PumaArm
 from .batched import BatchedPlant
 from .config import ConfigParameters, EnvConfig
-from .core import OBS_INDEX, OBS_SIZE, RENDER_MODES, SIGNAL_NAMES, check_action, check_render_mode
+from .core import OBS_INDEX, RENDER_MODES, SIGNAL_NAMES, action_space, check_action, check_render_mode, observation_space
 from .plant import PlantParameters
 from .registration import ENV_ID
 from .rendering import PumaRenderer, check_render_every, render_fps_of
@@ -268,9 +268,8 @@ class PumaImpedanceVectorEnv(ConfigParameters, VectorEnv):
         table_steps = min(self.max_episode_steps or 4096, 4096)  # (the desired-trajectory table moves beyond)
         self.simulator = BatchedSimulator(self.config, n, self.num_threads, table_steps=table_steps)
         """The batched kernel (:class:`~puma_impedance_env.simulator.BatchedSimulator`)."""
-        v = self.config.motor.v_max
-        self.single_action_space = spaces.Box(-v, v, shape=(6,), dtype=np.float32)
-        self.single_observation_space = spaces.Box(-np.inf, np.inf, shape=(OBS_SIZE,), dtype=np.float32)
+        self.single_action_space = action_space(self.config.motor.v_max)
+        self.single_observation_space = observation_space()
         self.action_space = batch_space(self.single_action_space, n)
         self.observation_space = batch_space(self.single_observation_space, n)
         self.obs_index: dict[str, slice] = dict(OBS_INDEX)

@@ -8,10 +8,9 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 
 from puma_impedance_env import EnvConfig, config_of
-from puma_impedance_env.core import OBS_INDEX, OBS_SIZE
+from puma_impedance_env.core import OBS_INDEX, OBS_SIZE, action_space, observation_space
 from puma_impedance_env.evaluation import Policy
 
 __all__ = ["ImpedancePolicy", "Policy", "MAX_GAIN"]
@@ -63,9 +62,8 @@ class ImpedancePolicy:
         """The env's parameters the controller takes its nominal values from."""
         self.obs_index: dict[str, slice] = dict(OBS_INDEX)
         self.dt = float(self.config.dt)
-        v = self.config.motor.v_max
-        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(OBS_SIZE,), dtype=np.float32)
-        self.action_space = spaces.Box(-v, v, shape=(6,), dtype=np.float32)
+        self.observation_space = observation_space()
+        self.action_space = action_space(self.config.motor.v_max)
         self.parameters: dict[str, Any] = {}
         """The constructor's keyword arguments (besides the env)."""
         self.batch = 0
