@@ -157,8 +157,11 @@ class EnvState:
         """The last observation (67,) float32, as the env returned it."""
         return self.signals.astype(np.float32)
 
-    def check(self, config: EnvConfig, where: str = "set_state") -> None:
-        """Refuse a snapshot of an env with other parameters (its continuation would differ)."""
+    def check(self, config: EnvConfig, where: str = "set_state", *, generator: bool = False) -> None:
+        """Refuse a snapshot of an env with other parameters (its continuation would differ), or one that cannot be
+        restored whole: malformed arrays or generator states, no energy account where ``config`` tracks energy, no
+        generator where one is needed (``generator``: a vector env's sub-env).  A kernel checks a snapshot with this
+        before it writes any of it, so a refused snapshot leaves the env as it was."""
         if not isinstance(self, EnvState):  # pragma: no cover - guarded by the callers
             raise ValueError(f"{where}: expected an EnvState")
         if self.config_fingerprint != config.state_fingerprint:
@@ -169,6 +172,13 @@ class EnvState:
             )
         if np.shape(self.plant) != (18,) or np.shape(self.impedance) != (12,) or np.shape(self.signals) != (OBS_SIZE,):
             raise ValueError(f"{where}: malformed snapshot (plant (18,), impedance (12,), signals ({OBS_SIZE},))")
+        if config.track_energy and self.energy is None:
+            raise ValueError(f"{where}: the snapshot has no energy account (track_energy)")
+        if generator and self.rng is None:
+            raise ValueError(f"{where}: a vector env's sub-env needs a snapshot with a generator (taken after a reset)")
+        for recorded in (self.rng, None if self.noise is None else self.noise.block_start):
+            if recorded is not None:
+                generator_from_state(recorded)  # (raises for an unknown kind or a malformed state)
 
 
 # --------------------------------------------------------------------------------------------
@@ -371,6 +381,7 @@ class Simulator:
         if not isinstance(state, EnvState):
             raise ValueError(f"set_state takes an EnvState (from get_state()), got {type(state).__name__}")
         state.check(self.config)
+        rng = None if state.rng is None else generator_from_state(state.rng)
         plant = self.plant
         self.parameters = state.plant_parameters
         plant.set_parameters(self.parameters)
@@ -380,17 +391,13 @@ class Simulator:
         self.signals[:] = state.signals
         self._u[:] = state.voltage
         self._force6[:] = 0.0
-        rng = None
-        if state.rng is not None:
-            rng = generator_from_state(state.rng)
+        if rng is not None:
             if self.noise is not None:
                 self.noise.restore(0, rng, state.noise)
             rng.bit_generator.state = state.rng
         self.rng = rng
         self.rng_seed = state.rng_seed
         if self.energy_meter is not None:
-            if state.energy is None:
-                raise ValueError("set_state: the snapshot has no energy account (track_energy)")
             self.energy_meter.restore(state.energy)
         self.needs_reset = False
         self.ended = bool(state.ended)
@@ -673,9 +680,8 @@ class BatchedSimulator:
         """Continue sub-env ``i`` from ``state`` (a snapshot of a sub-env or of a single env with the same arguments)."""
         if not isinstance(state, EnvState):
             raise ValueError(f"set_state takes an EnvState (from get_state()), got {type(state).__name__}")
-        state.check(self.config)
-        if state.rng is None:
-            raise ValueError("set_state: a vector env's sub-env needs a snapshot with a generator (taken after a reset)")
+        state.check(self.config, generator=True)
+        rng = generator_from_state(state.rng)
         self.plant.set_parameters(np.array([i]), [state.plant_parameters])
         self.parameters[i] = state.plant_parameters
         self.plant.state[:, i] = np.asarray(state.plant).reshape(3, 6)
@@ -684,15 +690,12 @@ class BatchedSimulator:
         self.steps[i] = int(state.steps)
         self.signals[i] = state.signals
         self._u[i] = state.voltage
-        rng = generator_from_state(state.rng)
         if self.noise is not None:
             self.noise.restore(i, rng, state.noise)
         rng.bit_generator.state = state.rng
         self.rngs[i] = rng
         self.rng_seeds[i] = state.rng_seed
         if self.meters is not None:
-            if state.energy is None:
-                raise ValueError("set_state: the snapshot has no energy account (track_energy)")
             shadow = self._shadow[i]
             shadow.set_parameters(state.plant_parameters)
             shadow.state[:] = state.plant

@@ -637,8 +637,10 @@ class PumaImpedanceVectorEnv(ConfigParameters, VectorEnv):
             raise ValueError(f"set_state(state) takes a VectorEnvState (from get_state()), got {type(state).__name__}")
         if len(state.envs) != self.num_envs:
             raise ValueError(f"set_state: the snapshot holds {len(state.envs)} sub-envs, this env {self.num_envs}")
-        for i, sub in enumerate(state.envs):
-            sub.check(self.config)
+        for sub in state.envs:  # (every sub-env's snapshot checked before any is written)
+            if not isinstance(sub, EnvState):
+                raise ValueError(f"set_state: the snapshot's sub-envs must be EnvStates, got {type(sub).__name__}")
+            sub.check(self.config, generator=True)
         self._check_ended_allowed(np.asarray(state.autoreset), "set_state(state)")
         for i, sub in enumerate(state.envs):
             self.simulator.set_state(i, sub)
