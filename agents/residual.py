@@ -328,6 +328,9 @@ class ResidualRule:
         for key, value in mine.items():
             if np.shape(state[key]) != np.shape(value):
                 raise ValueError(f"set_state: the rule's {key} has shape {np.shape(state[key])}, this rule's {np.shape(value)}")
+        check_base = getattr(self.base, "check_state", None)
+        if state["base"] is not None and callable(check_base):
+            check_base(state["base"])  # (the base's state too, before anything changes)
 
     def set_state(self, state: dict[str, Any]) -> None:
         """Continue from :meth:`get_state` (of this rule or of one made with the same arguments and N).

@@ -16,6 +16,9 @@ from puma_impedance_env import OBS_INDEX
 from puma_impedance_env.arm import PumaArm
 from puma_impedance_env.evaluation import episode_metrics, run_episode
 
+#: the keys of a controller state that are not per-row arrays
+_META = ("controller", "parameters", "batch")
+
 
 @pytest.fixture(scope="module")
 def fs_metrics():
@@ -210,7 +213,7 @@ def test_batched_commands_equal_single_controllers_to_1e_9(name):
     state = batched.get_state()
     for k in range(n):
         for key, value in singles[k].get_state().items():
-            if key != "batch":
+            if key not in _META:
                 np.testing.assert_allclose(state[key][k], value[0], rtol=1e-9, atol=1e-12, err_msg=key)
     # predict is command cast to float32, with the batch's shape
     a, _ = make_controller(name, envs[0]).predict(np.stack(obs))
@@ -379,7 +382,7 @@ def test_fs_period_matches_an_independent_derivation(feedforward, batched):
     state = controller.get_state()
     expected = _expected_period(controller, env, obs, state)
     if batched:  # the same row twice: the batched path
-        controller.set_state({k: (np.concatenate([v, v]) if k != "batch" else 2) for k, v in state.items()})
+        controller.set_state({**state, "batch": 2, **{k: np.concatenate([v, v]) for k, v in state.items() if k not in _META}})
         voltage = controller.command(np.stack([obs, obs]))[1]
     else:
         voltage = controller.command(obs)
@@ -487,7 +490,7 @@ def test_fs_command_wraps_each_angle_difference_alone_each_way(batched):
 
     def period(o, s):
         rows = 2 if batched else 1
-        controller.set_state({k: (np.concatenate([v] * rows) if k != "batch" else rows) for k, v in s.items()})
+        controller.set_state({**s, "batch": rows, **{k: np.concatenate([v] * rows) for k, v in s.items() if k not in _META}})
         voltage = controller.command(np.stack([o, o]))[1] if batched else controller.command(o)
         return voltage, controller.get_state()["weights"][-1] - s["weights"][0]
 
@@ -497,7 +500,7 @@ def test_fs_command_wraps_each_angle_difference_alone_each_way(batched):
         for sign in (1.0, -1.0):
             shifted_obs = obs.copy()
             shifted_obs[OBS_INDEX["x_d"].start + j] += sign * 2 * np.pi
-            shifted_state = {k: np.array(v, copy=True) for k, v in state.items()}
+            shifted_state = {k: (v if k in _META else np.array(v, copy=True)) for k, v in state.items()}
             shifted_state["reference_position"][0, j] += sign * 2 * np.pi
             for o, s in ((shifted_obs, state), (obs, shifted_state)):
                 v, inc = period(o, s)

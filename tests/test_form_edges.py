@@ -317,7 +317,9 @@ def _missing(*implemented: str) -> type:
         (("_allocate", "_reset_rows"), lambda c, o: c.predict(o), "_act"),
         (("_allocate", "_reset_rows"), lambda c, o: c.predict(np.stack([o, o])), "_act"),
         (("_allocate", "_reset_rows", "_act"), lambda c, o: (c.predict(o), c.get_state()), "_state_arrays"),
-        (("_allocate", "_reset_rows", "_act"), lambda c, o: c.set_state({"batch": 1, "q0": np.zeros((1, 6))}), "_set_state_arrays"),
+        (("_allocate", "_reset_rows", "_act", "_state_arrays"), lambda c, o: c._allocate(1) or c.set_state(
+            {"controller": "_Partial", "parameters": {}, "batch": 1, "q0": np.zeros((1, 6)), "steps": np.zeros((1, 1))}
+        ), "_set_state_arrays"),
     ],
 )
 def test_a_subclass_missing_an_abstract_part_raises_not_implemented_there(observations, implemented, call, missing) -> None:

@@ -469,3 +469,62 @@ def test_a_same_step_vector_env_refuses_a_whole_snapshot_with_ended_sub_envs() -
     same_step.reset(seed=0)
     with pytest.raises(ValueError, match=r"sub-env\(s\) \[0, 1\] .* ended"):
         same_step.set_state(venv.get_state())
+
+
+def _closed_loop_controller(name: str, steps: int = 60, **kwargs: Any) -> tuple[Any, Any, np.ndarray]:
+    env = gym.make(ENV_ID, **NOISY)
+    controller = make_controller(name, env, **kwargs)
+    obs, _ = env.reset(seed=2)
+    for _ in range(steps):
+        obs, *_ = env.step(controller(obs))
+    return env, controller, obs
+
+
+@pytest.mark.parametrize("name", ["fs", "voltage"])
+def test_a_controller_refuses_a_foreign_state_and_stays_as_it_was(name: str) -> None:
+    """A controller's state goes only into a controller of the same kind built with the same arguments and of its
+    layout; a refused state (named) changes nothing: the controller then acts as an untouched copy."""
+    env, controller, obs = _closed_loop_controller(name)
+    state = controller.get_state()
+    other = "voltage" if name == "fs" else "fs"
+    changed = {"fs": {"n_terms": 3}, "voltage": {"stiffness": 1000.0}}[name]
+    arrays = {k: v for k, v in state.items() if k not in ("controller", "parameters", "batch")}
+    refused = [
+        (_closed_loop_controller(other, 5)[1].get_state(), "takes the state of a"),
+        (_closed_loop_controller(name, 5, **changed)[1].get_state(), f"other arguments \\({next(iter(changed))}\\)"),
+        ({**state, "batch": 2}, "not those of a .* of batch 2"),  # (one-row arrays for two rows)
+        ({**state, "batch": 1.0}, r"batch must be an integer >= 0; got 1.0"),
+        ({k: v for k, v in state.items() if k != next(iter(arrays))}, "arrays"),
+        ({**state, next(iter(arrays)): np.zeros((1, 1))}, "arrays"),
+        ({k: v for k, v in state.items() if k != "controller"}, "got None"),
+        ([state], "got 'list'"),
+    ]
+    twin = copy.deepcopy(controller)
+    for bad, message in refused:
+        target = _closed_loop_controller(name, 30)[1]
+        target_twin = copy.deepcopy(target)
+        with pytest.raises(ValueError, match=message):
+            target.set_state(bad)
+        np.testing.assert_array_equal(target.command(obs), target_twin.command(obs))
+    controller.set_state(state)  # (its own state: accepted)
+    np.testing.assert_array_equal(controller.command(obs), twin.command(obs))
+
+
+def test_a_residual_layer_refuses_a_snapshot_whose_base_state_is_foreign_changing_nothing() -> None:
+    """A residual snapshot whose base state is of another layout is refused before the env or the rule is touched."""
+    from agents import ResidualState, ResidualWrapper
+
+    wrapper = ResidualWrapper(gym.make(ENV_ID, **NOISY), "fs", action_repeat=5)
+    wrapper.reset(seed=1)
+    for a in _actions(5, (6,)) / 25.0:
+        wrapper.step(a)
+    snapshot = wrapper.get_state()
+    bad_base = {**snapshot.rule["base"], "batch": 2}
+    bad = ResidualState(snapshot.env, {**snapshot.rule, "base": bad_base}, snapshot.observation)
+    target = ResidualWrapper(gym.make(ENV_ID, **NOISY), "fs", action_repeat=5)
+    target.reset(seed=9)
+    target.step(np.full(6, 0.1, dtype=np.float32))
+    twin = copy.deepcopy(target)
+    with pytest.raises(ValueError, match="of batch 2"):
+        target.set_state(bad)
+    _assert_same(_run(target, _actions(8, (6,), seed=3) / 25.0), _run(twin, _actions(8, (6,), seed=3) / 25.0))

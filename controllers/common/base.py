@@ -12,6 +12,7 @@ import numpy as np
 from puma_impedance_env import EnvConfig, config_of
 from puma_impedance_env.core import OBS_INDEX, OBS_SIZE, action_space, observation_space
 from puma_impedance_env.evaluation import Policy
+from puma_impedance_env.validation import integer
 
 __all__ = ["ImpedancePolicy", "Policy", "MAX_GAIN"]
 
@@ -19,6 +20,8 @@ __all__ = ["ImpedancePolicy", "Policy", "MAX_GAIN"]
 #: products (gains squared in the Lyapunov solution (34), say) leave the float range
 MAX_GAIN = 1e12
 
+#: the keys of a controller's state besides its arrays
+_STATE_META = ("controller", "parameters", "batch")
 _TIME = OBS_INDEX["time"].start
 _SINGLE_SHAPE = (OBS_SIZE,)
 _TRUE = np.ones(1, dtype=bool)
@@ -30,6 +33,20 @@ def _rebuild(cls: type, config: EnvConfig, parameters: dict[str, Any], state: di
     policy = cls(config, **parameters)
     policy.set_state(state)
     return policy
+
+
+def _equal(a: Any, b: Any) -> bool:
+    """Whether two constructor arguments are equal (dicts, sequences and arrays compared element by element)."""
+    if isinstance(a, dict) or isinstance(b, dict):
+        return isinstance(a, dict) and isinstance(b, dict) and a.keys() == b.keys() and all(_equal(a[k], b[k]) for k in a)
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return np.shape(a) == np.shape(b) and bool(np.array_equal(a, b))
+    if isinstance(a, (list, tuple)) or isinstance(b, (list, tuple)):
+        return (
+            isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)) and len(a) == len(b)
+            and all(_equal(x, y) for x, y in zip(a, b))
+        )  # fmt: skip
+    return bool(a == b)
 
 
 class ImpedancePolicy:
@@ -52,7 +69,8 @@ class ImpedancePolicy:
     :meth:`_allocate`, :meth:`_reset_rows`, :meth:`_act` (a batch), optionally
     :meth:`_act_one` (one observation: the scalar fast path, which must equal the batched
     path to rounding; ``tests/test_controllers.py`` holds them equal), and the state of
-    their rows (:meth:`_state_arrays`, :meth:`_set_state_arrays`).
+    their rows (:meth:`_state_arrays`, :meth:`_set_state_arrays`); their constructor allocates one row
+    (``self._allocate(1)``), so that a fresh controller can check a state (:meth:`check_state`) and take it.
 
     :param env: the env in any form (or its ``EnvConfig``): nominal parameters.
     """
@@ -135,15 +153,49 @@ class ImpedancePolicy:
 
     # --- explicit state --------------------------------------------------------------
     def get_state(self) -> dict[str, Any]:
-        """The controller's state: the batch size and every row's integrated models and weights (copies)."""
-        return {"batch": self.batch, **{k: np.array(v, copy=True) for k, v in self._state_arrays().items()}}
+        """The controller's state: its kind and arguments, the batch size and every row's integrated models and
+        weights (copies)."""
+        return {
+            "controller": type(self).__name__,
+            "parameters": copy.deepcopy(self.parameters),
+            "batch": self.batch,
+            **{k: np.array(v, copy=True) for k, v in self._state_arrays().items()},
+        }
+
+    def check_state(self, state: Any) -> int:
+        """Refuse a state that :meth:`set_state` cannot continue from exactly (changing nothing); its batch size.
+
+        :raises ValueError: for a state of another kind of controller, of one built with other arguments, or of
+            another layout (keys, shapes).
+        """
+        name = type(self).__name__
+        if not isinstance(state, dict) or state.get("controller") != name:
+            theirs = state.get("controller") if isinstance(state, dict) else type(state).__name__
+            raise ValueError(f"set_state takes the state of a {name} (from get_state()), got {theirs!r}")
+        if not _equal(state.get("parameters"), self.parameters):
+            theirs = state.get("parameters") if isinstance(state.get("parameters"), dict) else {}
+            differ = sorted(k for k in {*self.parameters, *theirs} if not _equal(theirs.get(k), self.parameters.get(k)))
+            raise ValueError(f"set_state: the state comes from a {name} built with other arguments ({', '.join(differ)})")
+        batch = integer(state.get("batch"), "set_state: the state's batch", minimum=0)
+        if batch:  # (every state array has one row per batch row)
+            expected = {k: (batch, *np.shape(v)[1:]) for k, v in self._state_arrays().items()}
+            arrays = {k: v for k, v in state.items() if k not in _STATE_META}
+            if set(arrays) != set(expected) or any(np.shape(arrays[k]) != shape for k, shape in expected.items()):
+                raise ValueError(
+                    f"set_state: the state's arrays ({ {k: np.shape(v) for k, v in arrays.items()} }) are not those of a "
+                    f"{name} of batch {batch} ({expected})"
+                )
+        return batch
 
     def set_state(self, state: dict[str, Any]) -> None:
-        """Continue from :meth:`get_state` (of this controller or of one built with the same arguments)."""
-        batch = int(state["batch"])
+        """Continue from :meth:`get_state` (of this controller or of one built with the same arguments).
+
+        :raises ValueError: see :meth:`check_state` (the controller is then left as it was).
+        """
+        batch = self.check_state(state)
         if batch:
             self._allocate(batch)
-            self._set_state_arrays({k: np.array(v, copy=True) for k, v in state.items() if k != "batch"})
+            self._set_state_arrays({k: np.array(v, dtype=np.float64, copy=True) for k, v in state.items() if k not in _STATE_META})
         self.batch = batch
 
     def __reduce__(self) -> tuple[Any, ...]:
