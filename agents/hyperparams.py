@@ -38,16 +38,24 @@ def import_by_name(name: str) -> Any:
     module, _, attr = name.rpartition(".")
     if not module:
         raise ValueError(f"expected a dotted path module.Name, got {name!r}")
-    return getattr(importlib.import_module(module), attr)
+    try:
+        return getattr(importlib.import_module(module), attr)
+    except ImportError as exc:
+        raise ValueError(f"{name}: cannot import {module} ({exc})") from None
+    except AttributeError:
+        raise ValueError(f"{name}: {module} has no {attr!r}") from None
 
 
 def _literal_call(text: str, what: str) -> Any:
     """Evaluate a ``dict(...)``/literal string of the Zoo format without ``eval`` (dicts, lists, numbers, strings)."""
 
     def convert(node: ast.AST) -> Any:
-        if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "dict" and not node.args:
+        if (
+            isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "dict" and not node.args
+            and all(kw.arg is not None for kw in node.keywords)  # (no **unpacking)
+        ):  # fmt: skip
             return {kw.arg: convert(kw.value) for kw in node.keywords}
-        if isinstance(node, ast.Dict):
+        if isinstance(node, ast.Dict) and all(k is not None for k in node.keys):  # (no **unpacking)
             return {convert(k): convert(v) for k, v in zip(node.keys, node.values)}
         if isinstance(node, (ast.List, ast.Tuple)):
             items = [convert(e) for e in node.elts]
@@ -56,7 +64,8 @@ def _literal_call(text: str, what: str) -> Any:
             return -convert(node.operand)
         if isinstance(node, ast.Constant):
             return node.value
-        raise ValueError(f"{what}: only dict(...), lists, tuples and literals are supported, got {ast.dump(node)}")
+        raise ValueError(f"{what}: only dict(...), lists, tuples and literals are supported (no unpacking), got "
+                         f"{ast.unparse(node)!r}")
 
     try:
         tree = ast.parse(text, mode="eval")
@@ -299,11 +308,12 @@ def load_hyperparams(algo: str, path: str | Path | None = None, env_id: str = EN
         raise ValueError(f"hyperparameter file not found: {file}")
     try:
         with open(file) as fh:
-            data = yaml.safe_load(fh) or {}
+            data = yaml.safe_load(fh)
     except yaml.YAMLError as exc:
         raise ValueError(f"{file} is not valid YAML: {' '.join(str(exc).split())}") from None
     if not isinstance(data, dict):
-        raise ValueError(f"{file} must hold a mapping of env ids to hyperparameters, got a {type(data).__name__}")
+        got = "nothing" if data is None else f"a {type(data).__name__}"
+        raise ValueError(f"{file} must hold a mapping of env ids to hyperparameters, got {got}")
     if env_id not in data:
-        raise ValueError(f"{file} has no entry for {env_id!r} (keys: {sorted(data)})")
+        raise ValueError(f"{file} has no entry for {env_id!r} (keys: [{', '.join(sorted(map(repr, data)))}])")
     return ZooHyperparams.from_dict(algo, data[env_id])
