@@ -21,6 +21,7 @@ from .arm import PumaArm
 from .contact import WallParameters, wall_force
 from .integration import CONTACT_MARGIN, ExponentialTrapezoid, circuit_coefficients, contact_substeps
 from .motors import MotorParameters
+from .validation import real_array
 
 __all__ = ["PlantParameters", "ElectromechanicalPlant", "EnergyMeter", "configure_model", "reach_bound"]
 
@@ -37,12 +38,10 @@ class PlantParameters:
     """Factor on each link's mass and rotational inertia (dimensionless, > 0); 1 = the nominal table."""
 
     def __post_init__(self) -> None:
-        scale = np.array(self.link_mass_scale, dtype=float)
-        if scale.ndim == 0:
-            scale = np.full(6, float(scale))
-        if scale.shape != (6,) or not np.all(np.isfinite(scale)) or np.any(scale <= 0):
-            raise ValueError(f"link_mass_scale must be 6 finite factors > 0, got {self.link_mass_scale!r}")
-        scale.setflags(write=False)
+        for name, cls in (("motor", MotorParameters), ("wall", WallParameters)):
+            if not isinstance(getattr(self, name), cls):
+                raise ValueError(f"{name} must be a {cls.__name__}, got {type(getattr(self, name)).__name__}")
+        scale = real_array(self.link_mass_scale, "link_mass_scale", 6, positive=True, what="factors on the links' masses")
         object.__setattr__(self, "link_mass_scale", scale)
 
     def replace(self, **changes: Any) -> "PlantParameters":

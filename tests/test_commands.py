@@ -81,9 +81,10 @@ def test_robustness_runs_paired_randomized_episodes(tmp_path):
     before = (tmp_path / "robustness.json").read_bytes()
     assert main([*args[:2], "3", *args[3:]]) == 2
     assert (tmp_path / "robustness.json").read_bytes() == before
-    assert main(args) == 0  # the same settings: the same bytes, rewritten
-    assert main([*args[:2], "3", *args[3:], "--overwrite"]) == 0
-    assert json.loads((tmp_path / "robustness.json").read_text())["episodes"] == 3
+    # (the same settings rewrite the same bytes: test_robustness_twice_writes_the_same_bytes)
+    assert main([*args[:2], "3", *args[3:], "--controllers", "fs", "--overwrite"]) == 0
+    replaced = json.loads((tmp_path / "robustness.json").read_text())
+    assert replaced["episodes"] == 3 and set(replaced["summary"]) == {"fs|noise on"}
 
 
 def test_robustness_does_not_depend_on_how_the_chunks_are_spread(tmp_path):

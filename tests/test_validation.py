@@ -596,3 +596,21 @@ def test_every_integer_setting_follows_one_rule(tmp_path, value):
         assert message.startswith(f"{name} must be an integer "), (name, message)
         assert f"got {value!r}" in message, (name, message)
     assert not (tmp_path / "r").exists() and not (tmp_path / "t").exists() and not (tmp_path / "c").exists()
+
+
+@pytest.mark.parametrize(
+    "kwargs, named",
+    [({"link_mass_scale": "2"}, "link_mass_scale"), ({"link_mass_scale": True}, "link_mass_scale"),
+     ({"link_mass_scale": [1.0, 2.0]}, "link_mass_scale"), ({"link_mass_scale": [1, 1, 1, 1, 1, 0]}, "link_mass_scale"),
+     ({"link_mass_scale": [1, 1, 1, 1, 1, float("nan")]}, "link_mass_scale"), ({"motor": {}}, "motor must be a MotorParameters"),
+     ({"wall": 5000.0}, "wall must be a WallParameters")],
+)  # fmt: skip
+def test_plant_parameters_take_real_factors_and_parameter_classes_only(kwargs, named):
+    """The plant's parameters (a snapshot's, a randomized episode's) follow the env's one rule: real numbers, no text."""
+    from puma_impedance_env import PlantParameters
+
+    with pytest.raises(ValueError, match=named):
+        PlantParameters(**kwargs)
+    scale = PlantParameters(link_mass_scale=2).link_mass_scale
+    np.testing.assert_array_equal(scale, np.full(6, 2.0))
+    assert not scale.flags.writeable
