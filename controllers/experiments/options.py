@@ -144,12 +144,13 @@ def check_writable_file(path: str | Path | None, option: str, overwrite: bool = 
     an existing file: before a long computation would fail to write it, or replace a user's file."""
     if path is None:
         return
-    folder = Path(path).expanduser().resolve().parent
+    path = Path(path).expanduser()  # (~ as the shell would, where it left it: --json=~/r.json)
+    folder = path.resolve().parent
     if not folder.is_dir():
         raise CommandError(f"{option}: the folder {folder} does not exist")
-    if Path(path).is_dir():
+    if path.is_dir():
         raise CommandError(f"{option}: {path} is a folder, not a file")
-    if Path(path).exists() and not overwrite:
+    if path.exists() and not overwrite:
         raise CommandError(f"{option}: {path} exists: choose another path, or --overwrite")
     _probe(folder, option)
 
@@ -195,7 +196,7 @@ def write_outputs(out: str | Path, produce: Callable[[Path], _T], overwrite: boo
     :param produce: writes the outputs into the folder it is given; its result is returned.
     :param overwrite: replace files that differ.
     """
-    out = Path(out)
+    out = Path(out).expanduser()
     check_writable_folder(out)
     anchor = out.resolve().parent  # (the staging folder beside out, or in its nearest existing ancestor)
     while not anchor.exists():
@@ -227,7 +228,7 @@ def write_file(path: str | Path, text: str, option: str, overwrite: bool = False
     :param option: the option that named the file, for the message.
     :param overwrite: replace a file that differs.
     """
-    path = Path(path)
+    path = Path(path).expanduser()
     check_writable_file(path, option, overwrite=True)
     if path.is_file() and not overwrite and path.read_text() != text:
         raise CommandError(f"{option}: {path} exists with different content: nothing written; choose another path, or --overwrite")
