@@ -679,3 +679,9 @@ def test_an_output_folder_named_with_a_tilde_is_written_in_home(home) -> None:
     write_outputs("~/study", lambda folder: (folder / "a.txt").write_text("x\n"))
     assert (home / "study" / "a.txt").read_text() == "x\n"
     assert not (home.parent / "cwd" / "~").exists()
+
+
+def test_every_commands_output_option_takes_a_tilde_as_home(home) -> None:
+    """The argparse type of every --out/--json option turns ``~/x`` into HOME's x (``train --out=~/run`` included)."""
+    assert output_path("~/run") == home / "run"
+    assert output_path("run") == Path("run")

@@ -103,10 +103,11 @@ def episode_count(text: str) -> int:
 
 
 def output_path(text: str) -> Path:
-    """A path to write to: not empty (an empty ``--out ""`` would silently mean the current folder)."""
+    """A path to write to: not empty (an empty ``--out ""`` would silently mean the current folder); a leading ``~``
+    the shell left alone (``--out=~/study``) is the home folder, as the shell would have made it."""
     if not text.strip():
         raise argparse.ArgumentTypeError(f"must be a path, got {text!r}")
-    return Path(text)
+    return Path(text).expanduser()
 
 
 def _finite_float(text: str, zero_allowed: bool) -> float:
