@@ -29,6 +29,7 @@ from .validation import flag, integer, real_array, real_number
 
 __all__ = [
     "EnvConfig",
+    "canonical",
     "DEFAULTS",
     "ConfigParameters",
     "SCALAR_LIMITS",
@@ -72,14 +73,17 @@ MAX_SUBSTEPS = 4096
 MIN_SAMPLES_PER_LAP = 100
 
 
-def _canonical(value: Any) -> Any:
-    """A plain, comparable form of a parameter value (for :attr:`EnvConfig.fingerprint`)."""
+def canonical(value: Any) -> Any:
+    """A plain, comparable form of a parameter value (for :attr:`EnvConfig.fingerprint`, and a controller's arguments
+    in its state): arrays, sequences, mappings and dataclasses element by element, floats exactly."""
+    if isinstance(value, Mapping):
+        return ("mapping", tuple(sorted(((repr(k), canonical(v)) for k, v in value.items()), key=lambda kv: kv[0])))
     if isinstance(value, np.ndarray):
         return ("array", value.shape, tuple(float(v) for v in value.ravel()))
     if isinstance(value, (list, tuple)):
-        return tuple(_canonical(v) for v in value)
+        return tuple(canonical(v) for v in value)
     if hasattr(value, "__dataclass_fields__"):
-        return (type(value).__name__,) + tuple((f.name, _canonical(getattr(value, f.name))) for f in fields(value))
+        return (type(value).__name__,) + tuple((f.name, canonical(getattr(value, f.name))) for f in fields(value))
     if isinstance(value, float):
         return float.hex(value)
     return value
@@ -241,7 +245,7 @@ class EnvConfig:
         return fp
 
     def _digest(self, leave_out: tuple[str, ...]) -> str:
-        text = repr(tuple((f.name, _canonical(getattr(self, f.name))) for f in fields(self) if f.name not in leave_out))
+        text = repr(tuple((f.name, canonical(getattr(self, f.name))) for f in fields(self) if f.name not in leave_out))
         return hashlib.sha256(text.encode()).hexdigest()[:20]
 
     def __eq__(self, other: object) -> bool:
@@ -263,7 +267,7 @@ class EnvConfig:
 
     def describe_difference(self, other: "EnvConfig") -> str:
         """The parameters in which two configs differ, for error messages."""
-        names = [f.name for f in fields(self) if _canonical(getattr(self, f.name)) != _canonical(getattr(other, f.name))]
+        names = [f.name for f in fields(self) if canonical(getattr(self, f.name)) != canonical(getattr(other, f.name))]
         return ", ".join(names) or "none"
 
 

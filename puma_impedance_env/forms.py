@@ -80,10 +80,10 @@ def _check_single(env: Any) -> EnvConfig:
 def _check_out_of_process(layer: Any, where: str, single_spaces: tuple[Any, Any]) -> EnvConfig:
     """The config of sub-envs in other processes: the wrapper stacks their Gymnasium specs record checked, and the
     sub-envs' spaces (``single_spaces``: observation, action), as the vector env reports them, compared with the env's."""
-    _check_specs(layer, where)
+    specs = _check_specs(layer, where)
     config = _same(layer.get_attr("config"), where)
     observations, actions = single_spaces
-    wrappers = list(dict.fromkeys(w.name for spec in layer.get_attr("spec") for w in spec.additional_wrappers))
+    wrappers = list(dict.fromkeys(w.name for spec in specs for w in spec.additional_wrappers))
     clipped = "ClipAction" in wrappers
     expected = action_space(config.motor.v_max)
     if observations != observation_space() or not (
@@ -96,8 +96,8 @@ def _check_out_of_process(layer: Any, where: str, single_spaces: tuple[Any, Any]
     return config
 
 
-def _check_specs(layer: Any, where: str) -> None:
-    """Check the wrapper stacks recorded in the Gymnasium specs of sub-envs in other processes."""
+def _check_specs(layer: Any, where: str) -> list[Any]:
+    """Check the wrapper stacks recorded in the Gymnasium specs of sub-envs in other processes; the specs."""
     try:
         specs = layer.get_attr("spec")
     except Exception as exc:  # (a spec holding a lambda cannot travel back from its worker)
@@ -121,6 +121,7 @@ def _check_specs(layer: Any, where: str) -> None:
             why = _refusal(cls)
             if why is not None:
                 raise ValueError(f"the sub-envs are wrapped in {wrapper.name}, which cannot be used here: {why}")
+    return specs
 
 
 def _same(configs: Any, where: str) -> EnvConfig:

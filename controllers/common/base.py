@@ -10,6 +10,7 @@ import gymnasium as gym
 import numpy as np
 
 from puma_impedance_env import EnvConfig, config_of
+from puma_impedance_env.config import canonical
 from puma_impedance_env.core import OBS_INDEX, OBS_SIZE, action_space, observation_space
 from puma_impedance_env.evaluation import Policy
 from puma_impedance_env.validation import integer
@@ -33,20 +34,6 @@ def _rebuild(cls: type, config: EnvConfig, parameters: dict[str, Any], state: di
     policy = cls(config, **parameters)
     policy.set_state(state)
     return policy
-
-
-def _equal(a: Any, b: Any) -> bool:
-    """Whether two constructor arguments are equal (dicts, sequences and arrays compared element by element)."""
-    if isinstance(a, dict) or isinstance(b, dict):
-        return isinstance(a, dict) and isinstance(b, dict) and a.keys() == b.keys() and all(_equal(a[k], b[k]) for k in a)
-    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
-        return np.shape(a) == np.shape(b) and bool(np.array_equal(a, b))
-    if isinstance(a, (list, tuple)) or isinstance(b, (list, tuple)):
-        return (
-            isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)) and len(a) == len(b)
-            and all(_equal(x, y) for x, y in zip(a, b))
-        )  # fmt: skip
-    return bool(a == b)
 
 
 class ImpedancePolicy:
@@ -172,9 +159,9 @@ class ImpedancePolicy:
         if not isinstance(state, dict) or state.get("controller") != name:
             theirs = state.get("controller") if isinstance(state, dict) else type(state).__name__
             raise ValueError(f"set_state takes the state of a {name} (from get_state()), got {theirs!r}")
-        if not _equal(state.get("parameters"), self.parameters):
+        if canonical(state.get("parameters")) != canonical(self.parameters):
             theirs = state.get("parameters") if isinstance(state.get("parameters"), dict) else {}
-            differ = sorted(k for k in {*self.parameters, *theirs} if not _equal(theirs.get(k), self.parameters.get(k)))
+            differ = sorted(k for k in {*self.parameters, *theirs} if canonical(theirs.get(k)) != canonical(self.parameters.get(k)))
             raise ValueError(f"set_state: the state comes from a {name} built with other arguments ({', '.join(differ)})")
         batch = integer(state.get("batch"), "set_state: the state's batch", minimum=0)
         if batch:  # (every state array has one row per batch row)
