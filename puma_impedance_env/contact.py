@@ -64,7 +64,8 @@ def wall_force_batch(
         return np.multiply(stiffness, out, out=out)
     np.multiply(stiffness, penetration, out=out)
     damped = damping > 0.0
-    out += damping * normal_speed
+    # c_e d' on the damped rows only: as in the single law, an undamped row never reads its speed (no 0 x inf)
+    out += np.multiply(damping, normal_speed, out=np.zeros_like(out), where=damped)
     np.copyto(out, 0.0, where=damped & (out < 0.0))
     np.copyto(out, 0.0, where=penetration < 0.0)
     return out

@@ -341,6 +341,13 @@ def test_undamped_wall_force_ignores_the_speed_and_the_batch_takes_none() -> Non
     pen = np.array([-0.01, 0.0, 0.002, 0.03])
     out = wall_force_batch(pen, None, np.array([5000.0, 5000.0, 5000.0, 1000.0]), np.zeros(4), np.full(4, np.nan))
     np.testing.assert_allclose(out, [0.0, 0.0, 10.0, 30.0], rtol=1e-14)
+    # a batch mixing damped and undamped rows reads the speed of the damped rows only, as the single law
+    speed = np.array([math.inf, -math.inf, math.nan, math.inf])
+    damping = np.array([0.0, 0.0, 0.0, 100.0])
+    mixed = wall_force_batch(pen, speed, np.full(4, 5000.0), damping, np.full(4, np.nan))
+    single = [wall_force(*row) for row in zip(pen, speed, np.full(4, 5000.0), damping)]
+    np.testing.assert_array_equal(mixed, single)
+    np.testing.assert_array_equal(mixed[:3], [0.0, 0.0, 10.0])
 
 
 def test_wall_parameters_force_and_energy_by_hand() -> None:
