@@ -708,9 +708,13 @@ def verdicts(summary: dict[str, Any], curves: dict[str, Any]) -> dict[str, dict[
                 for c in HELD_OUT_CONDITIONS
                 if "difference_to_nominal_training" in summary[p][c]
             }
-        better = {c: [p for p in pairs if rows[p].get(c, {}).get("better")] for c in HELD_OUT_CONDITIONS}
-        counts = ", ".join(f"{c}: {len(better[c])} of {len(pairs)}" for c in HELD_OUT_CONDITIONS)
-        answer = f"configurations whose randomized training lowers the held-out RMS ||x - x_t|| (95 % CI below 0): {counts}"
+        # a configuration counts in a condition only where it has a nominal-trained twin to be compared with
+        compared = {c: [p for p in pairs if c in rows[p]] for c in HELD_OUT_CONDITIONS}
+        better = {c: [p for p in compared[c] if rows[p][c]["better"]] for c in HELD_OUT_CONDITIONS}
+        counts = ", ".join(f"{c}: {len(better[c])} of {len(compared[c])}" for c in HELD_OUT_CONDITIONS if compared[c])
+        answer = (f"configurations whose randomized training lowers the held-out RMS ||x - x_t|| (95 % CI below 0): {counts}"
+                  if counts else "nothing to compare: no randomized configuration has a nominal-trained twin on the "
+                  "same seeds")  # fmt: skip
         out["randomization_buys_robustness"] = {"question": QUESTIONS["randomization_buys_robustness"], "answer": answer, "evidence": rows}
     # 4. what pure RL needs
     pure = [p for p in learned if p.startswith("pure:")]
