@@ -18,23 +18,12 @@ from scipy import stats
 from agents import compare
 from agents.compare import CompareConfig, summarize_results, verdicts
 from agents.envs import CONDITIONS, HELD_OUT_CONDITIONS, STOCHASTIC_CONDITIONS
-from agents.evaluation import jsonable, markdown_table, scalar_metrics, summarize
+from agents.evaluation import jsonable, markdown_table, summarize
 from puma_impedance_env.reporting import Estimate
+from test_compare_study import _run
 
 
-# --- synthetic results ----------------------------------------------------------------------------
-def _episode(rms: float, du: float = 0.05, freq: float = 2.0, sat: float = 0.0, ret: float = -500.0) -> dict:
-    e = {"return": ret, "rms_error_target": rms, "rms_error_reference": rms / 2, "saturation_percent": [sat] * 6,
-         "dominant_frequency": [freq] * 6, "mean_voltage_step": du}  # fmt: skip
-    e.update(scalar_metrics(e))
-    return e
-
-
-def _run(policy: str, seed: int, rms: float | dict[str, list[float]], **fields) -> dict:
-    per_condition = rms if isinstance(rms, dict) else {c: [rms] for c in CONDITIONS}
-    episodes = {c: [_episode(v, **fields) for v in per_condition[c]] for c in CONDITIONS}
-    kind = "base" if policy.startswith("base:") else "residual"
-    return {"policy": policy, "job": {"seed": seed, "kind": kind}, "episodes": episodes, "name": f"{policy}_{seed}"}
+# --- synthetic results: `_run` is the study tests' job result (one per policy and seed) ---------------------------
 
 
 def _t_half_width(values) -> float:
