@@ -176,11 +176,14 @@ def test_compare_through_ray_equals_serial_and_regenerates_identically(tmp_path)
     # a model written by compare evaluates through the evaluate command's loader
     label, _ = policy_factory(str(out / "runs" / "sac_fs_ff_nominal_s0" / "model.zip"))
     assert label.startswith("sac on fs_ff")
-    # a second run into the same folder is refused before any job runs, unless --overwrite
+    # a second run into the same folder is refused before any job runs, unless --overwrite (a grid of one tiny job:
+    # were the refusal broken, the test would train 100 steps, not the default grid's hours)
     from agents.compare import CompareConfig, run_compare
 
+    tiny = CompareConfig(out=out, executor="serial", algos=("sac",), bases=("fs_ff",), trainings=("nominal",),
+                         seeds=(0,), smooth_bases=(), timesteps={"sac": 100}, episodes=1)  # fmt: skip
     with pytest.raises(ValueError, match="already holds a study"):
-        run_compare(CompareConfig(out=out, executor="serial"))
+        run_compare(tiny)
 
 
 def test_parallel_training_envs(tmp_path) -> None:
