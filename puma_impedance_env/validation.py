@@ -141,7 +141,7 @@ def real_array(
 ) -> np.ndarray:
     """``value`` as a read-only float array of ``size`` finite values within the range, or a ``ValueError``.
 
-    Real numbers only (bool, integer or floating values; no strings, ``None`` or objects).
+    Real numbers only (integer or floating values; no bools, strings, ``None`` or objects).
 
     :param size: the number of values (a scalar is broadcast to all of them if ``scalar``).
     :param what: what the values are, for the message (e.g. ``"angles"``).
