@@ -399,6 +399,10 @@ class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         action_repeat: int = DEFAULT_ACTION_REPEAT,
         base_kwargs: dict[str, Any] | None = None,
     ) -> None:
+        if not isinstance(env, gym.Env):
+            vector = isinstance(env, gym.vector.VectorEnv) or callable(getattr(env, "step_async", None))
+            hint = "; for a vector env use agents.ResidualVecEnv" if vector else ""
+            raise ValueError(f"env must be one PumaImpedance-v0 env (a gymnasium.Env){hint}; got {type(env).__name__}")
         gym.utils.RecordConstructorArgs.__init__(
             self, base=base, scale=scale, action_repeat=action_repeat, base_kwargs=base_kwargs
         )

@@ -8,7 +8,7 @@ from typing import Any, Sequence
 import gymnasium as gym
 import numpy as np
 
-from puma_impedance_env.arm import PUMA560_LINKS, DHLink
+from puma_impedance_env.arm import PUMA560_LINKS, DHLink, dh_links
 from puma_impedance_env.core import OBS_INDEX
 from puma_impedance_env.kinematics import wrap_angle, wrap_angles
 from puma_impedance_env.task import ImpedanceIntegrator, SecondOrderReference, TargetImpedance
@@ -267,9 +267,10 @@ class FourierSeriesImpedanceController(ImpedancePolicy):
         feedforward: bool = False,
     ) -> None:
         super().__init__(env)
+        links = dh_links(links)
         self.parameters = dict(
             kp=kp, kd=kd, gamma=gamma, sigma=sigma, n_terms=n_terms, frequency=frequency, lyapunov_q=lyapunov_q,
-            target_impedance=target_impedance, corrective=corrective, mapping=mapping, links=tuple(links),
+            target_impedance=target_impedance, corrective=corrective, mapping=mapping, links=links,
             feedforward=feedforward,
         )  # fmt: skip
         self.kp = real_number(kp, "kp", positive=True, maximum=MAX_GAIN)

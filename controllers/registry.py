@@ -83,7 +83,7 @@ def make_controller(name: str, env: Any, **overrides: Any) -> Any:
 
     :raises ValueError: for an unknown name (the message lists the known ones).
     """
-    entry = CONTROLLERS.get(name)
+    entry = CONTROLLERS.get(name) if isinstance(name, str) else None
     if entry is None:
         raise ValueError(f"controller must be one of {list(CONTROLLERS)}, got {name!r}")
     accepted = [p for p in inspect.signature(entry.cls.__init__).parameters if p not in ("self", "env")]

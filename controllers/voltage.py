@@ -8,7 +8,7 @@ from typing import Any, Sequence
 import gymnasium as gym
 import numpy as np
 
-from puma_impedance_env.arm import PUMA560_LINKS, DHLink
+from puma_impedance_env.arm import PUMA560_LINKS, DHLink, dh_links
 from puma_impedance_env.core import OBS_INDEX
 from puma_impedance_env.kinematics import wrap_angles
 from puma_impedance_env.motors import MotorParameters
@@ -50,7 +50,8 @@ class VoltageImpedanceController(ImpedancePolicy):
         links: Sequence[DHLink] = PUMA560_LINKS,
     ) -> None:
         super().__init__(env)
-        self.parameters = dict(damping=damping, stiffness=stiffness, motor=motor, links=tuple(links))
+        links = dh_links(links)
+        self.parameters = dict(damping=damping, stiffness=stiffness, motor=motor, links=links)
         # (B_R divides the force and K_R in the rate (9): below 1e-6 N s/m the command leaves the float range)
         self.damping = real_array(damping, "damping (B_R)", 6, minimum=1e-6, maximum=MAX_GAIN).copy()
         self.stiffness = real_array(stiffness, "stiffness (K_R)", 6, minimum=0.0, maximum=MAX_GAIN).copy()

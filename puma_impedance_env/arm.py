@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from importlib import resources
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 import pinocchio as pin
@@ -30,6 +30,7 @@ from .validation import real_array, real_number
 
 __all__ = [
     "DHLink",
+    "dh_links",
     "LINK_LIMITS",
     "PUMA560_LINKS",
     "PAPER_INITIAL_JOINT_POSITIONS",
@@ -219,6 +220,15 @@ def load_urdf_model(path: str | None = None, gravity: float = GRAVITY) -> pin.Mo
     return model
 
 
+
+def dh_links(value: Any, name: str = "links") -> tuple[DHLink, ...]:
+    """``value`` as the 6 DH links of an arm (a tuple or list of :class:`DHLink`), or a ``ValueError`` naming ``name``."""
+    links = tuple(value) if isinstance(value, (tuple, list)) else ()
+    if len(links) != 6 or not all(isinstance(link, DHLink) for link in links):
+        raise ValueError(f"{name} must be a sequence of 6 DHLink entries; got {value!r:.80}")
+    return links
+
+
 @dataclass
 class PumaArm:
     """Kinematic and rigid-body model of the arm, built once, its Pinocchio ``Data`` reused.
@@ -242,9 +252,7 @@ class PumaArm:
     ee_joint_id: int = field(init=False)
 
     def __post_init__(self) -> None:
-        self.links = tuple(self.links)
-        if len(self.links) != 6:
-            raise ValueError(f"links must hold 6 DHLink entries, got {len(self.links)}")
+        self.links = dh_links(self.links)
         if not (math.isfinite(self.gravity) and self.gravity >= 0):
             raise ValueError(f"gravity must be finite and >= 0 m/s^2, got {self.gravity!r}")
         if self.from_urdf and self.links == PUMA560_LINKS:

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from .arm import PAPER_INITIAL_JOINT_POSITIONS, PUMA560_LINKS, DHLink
+from .arm import PAPER_INITIAL_JOINT_POSITIONS, PUMA560_LINKS, DHLink, dh_links
 from .contact import WallParameters
 from .core import RewardWeights
 from .motors import MotorParameters
@@ -143,10 +143,7 @@ class EnvConfig:
         q0 = real_array(self.initial_joint_positions, "initial_joint_positions", 6, minimum=low, maximum=high,
                         unit="rad", scalar=False, what="joint angles")  # fmt: skip
         set_(self, "initial_joint_positions", tuple(q0.tolist()))
-        links = tuple(self.links) if isinstance(self.links, (tuple, list)) else ()
-        if len(links) != 6 or not all(isinstance(link, DHLink) for link in links):
-            raise ValueError(f"links must be a sequence of 6 DHLink entries; got {self.links!r:.80}")
-        set_(self, "links", links)
+        set_(self, "links", dh_links(self.links))
         # parameters that only make sense together
         if self.trajectory.period < MIN_SAMPLES_PER_LAP * self.control_period:
             raise ValueError(

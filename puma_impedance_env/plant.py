@@ -11,6 +11,7 @@ the model's ``armature``.  The state is ``y = [q (rad), q' (rad/s), Ia (A)]``.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -21,7 +22,7 @@ from .arm import PumaArm
 from .contact import WallParameters, wall_force
 from .integration import CONTACT_MARGIN, ExponentialTrapezoid, circuit_coefficients, contact_substeps
 from .motors import MotorParameters
-from .validation import real_array
+from .validation import real_array, real_number
 
 __all__ = ["PlantParameters", "ElectromechanicalPlant", "EnergyMeter", "configure_model", "reach_bound"]
 
@@ -378,6 +379,14 @@ class EnergyMeter:
     def state(self) -> dict[str, float]:
         """The account so far (J), for a snapshot."""
         return {name: float(getattr(self, name)) for name in self._ACCUMULATORS}
+
+    @classmethod
+    def check_state(cls, state: Any, name: str) -> None:
+        """Refuse (``ValueError`` naming ``name``) what is not a :meth:`state`: a mapping of the account's finite values."""
+        if not isinstance(state, Mapping) or set(state) != set(cls._ACCUMULATORS):
+            raise ValueError(f"{name} must be a mapping of {', '.join(cls._ACCUMULATORS)} (J); got {state!r:.120}")
+        for key in cls._ACCUMULATORS:
+            real_number(state[key], f"{name}[{key!r}]")
 
     def restore(self, state: dict[str, float]) -> None:
         """Continue the account from :meth:`state`."""

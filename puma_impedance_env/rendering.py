@@ -24,13 +24,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
-from .validation import integer
+from .validation import integer, real_array, real_number
 
 if TYPE_CHECKING:  # pragma: no cover
     from .arm import PumaArm
     from .task import CircleTrajectory
 
-__all__ = ["PumaRenderer", "PICTURE_RATE", "render_fps_of", "default_render_every", "check_render_every"]
+__all__ = ["PumaRenderer", "PICTURE_RATE", "render_fps_of", "default_render_every", "check_render_every", "check_picture_state"]
 
 #: the rate (per second of simulated time) at which the picture changes by default
 PICTURE_RATE = 25.0
@@ -61,6 +61,33 @@ def check_render_every(render_every: Any, dt: float) -> int:
     if render_every is None:
         return default_render_every(dt)
     return integer(render_every, "render_every (or None)", minimum=1)
+
+
+def check_picture_state(picture: Any, name: str) -> None:
+    """Refuse (``ValueError`` naming ``name``) what is not a :meth:`PumaRenderer.picture_state` or ``None``: a mapping
+    of the trail (n, 3) (m), the last drawing's time and the frame schedule (s), and the last drawing's inputs
+    ``(q (6,), wall position, force, time, trail length <= n)`` or ``None``."""
+    if picture is None:
+        return
+    expected = f"{name} must be None or a renderer's picture_state() (trail, last_time, frame_time, drawn)"
+    if not isinstance(picture, dict) or set(picture) != {"trail", "last_time", "frame_time", "drawn"}:
+        raise ValueError(f"{expected}; got {picture!r:.120}")
+    trail = np.asarray(picture["trail"])
+    if trail.dtype.kind != "f" or trail.ndim != 2 or trail.shape[1] != 3 or not np.isfinite(trail).all():
+        raise ValueError(f"{expected}; its trail is not finite points (n, 3)")
+    real_number(picture["last_time"], f"{name} last_time", minimum=0.0)
+    frame_time = picture["frame_time"]
+    if not isinstance(frame_time, (float, np.floating)) or np.isnan(frame_time):
+        raise ValueError(f"{name} frame_time must be a time (s) or -inf; got {frame_time!r}")
+    drawn = picture["drawn"]
+    if drawn is None:
+        return
+    if not isinstance(drawn, tuple) or len(drawn) != 5:
+        raise ValueError(f"{expected}; its drawn must be None or (q, wall position, force, time, trail length)")
+    real_array(drawn[0], f"{name} drawn q", 6, scalar=False)
+    for label, value in zip(("wall position", "force", "time"), drawn[1:4]):
+        real_number(value, f"{name} drawn {label}")
+    integer(drawn[4], f"{name} drawn trail length", minimum=0, maximum=len(trail))
 
 
 class PumaRenderer:

@@ -46,6 +46,7 @@ from .core import (
     OBS_INDEX,
     OBS_SIZE,
     REWARD_TERMS,
+    SIGNAL_LIMIT,
     TERMINATION_NONFINITE_SIGNAL,
     nonfinite_signal_reason,
     reward_terms,
@@ -60,7 +61,9 @@ from .core import (
 from .kinematics import pose_and_rate
 from .plant import ElectromechanicalPlant, EnergyMeter, PlantParameters
 from .randomization import NoiseState, NoiseStreams
+from .rendering import check_picture_state
 from .task import DesiredTable, ImpedanceIntegrator
+from .validation import flag, integer, real_array, real_number
 
 __all__ = ["EnvState", "Simulator", "BatchedSimulator", "generator_from_state", "generator_state", "space_generator_states",
            "restore_space_generators"]
@@ -77,12 +80,20 @@ _DYNAMIC = ("resistance", "inductance", "motor_constant", "link_mass")
 
 
 def generator_from_state(state: dict[str, Any]) -> np.random.Generator:
-    """A new NumPy generator whose bit generator (of the recorded kind) is at ``state``."""
+    """A new NumPy generator whose bit generator (of the recorded kind) is at ``state``.
+
+    :raises ValueError: if ``state`` is not the state of one of NumPy's bit generators.
+    """
+    if not isinstance(state, dict) or "bit_generator" not in state:
+        raise ValueError(f"snapshot: not the state of a NumPy bit generator (no 'bit_generator' in {state!r:.80})")
     kind = getattr(np.random, str(state["bit_generator"]), None)
-    if kind is None or not isinstance(kind, type) or not issubclass(kind, np.random.BitGenerator):
+    if not (isinstance(kind, type) and issubclass(kind, np.random.BitGenerator)):
         raise ValueError(f"snapshot: unknown bit generator {state['bit_generator']!r}")
     bit_generator = kind()
-    bit_generator.state = state
+    try:
+        bit_generator.state = state
+    except (KeyError, TypeError, ValueError) as error:
+        raise ValueError(f"snapshot: malformed {kind.__name__} state ({error})") from None
     return np.random.Generator(bit_generator)
 
 
@@ -170,15 +181,34 @@ class EnvState:
                 f"{self.config_fingerprint} != {config.state_fingerprint}); make the env with the same arguments "
                 "(reward_weights may differ)"
             )
-        if np.shape(self.plant) != (18,) or np.shape(self.impedance) != (12,) or np.shape(self.signals) != (OBS_SIZE,):
-            raise ValueError(f"{where}: malformed snapshot (plant (18,), impedance (12,), signals ({OBS_SIZE},))")
-        if config.track_energy and self.energy is None:
-            raise ValueError(f"{where}: the snapshot has no energy account (track_energy)")
+        what = f"{where}: snapshot"
+        integer(self.steps, f"{what} steps", minimum=0)
+        real_number(self.time, f"{what} time", minimum=0.0)
+        for name, size, values in (("plant", 18, "q, q', Ia"), ("impedance", 12, "x_t - x_d, x_t' - x_d'"),
+                                   ("voltage", 6, "V")):  # fmt: skip
+            real_array(getattr(self, name), f"{what} {name}", size, scalar=False, what=values)
+        # (the last observation: what the env returns until its next step, finite and within float32 like every one)
+        real_array(self.signals, f"{what} signals", OBS_SIZE, minimum=-SIGNAL_LIMIT, maximum=SIGNAL_LIMIT,
+                   scalar=False, what="the observation's values")  # fmt: skip
+        flag(self.ended, f"{what} ended")
+        if not isinstance(self.plant_parameters, PlantParameters):
+            raise ValueError(f"{what} plant_parameters must be a PlantParameters; got {type(self.plant_parameters).__name__}")
+        if self.noise is not None:
+            if not isinstance(self.noise, NoiseState):
+                raise ValueError(f"{what} noise must be a NoiseState or None; got {type(self.noise).__name__}")
+            integer(self.noise.cursor, f"{what} noise cursor", minimum=0)
+        if self.rng_seed is not None:  # (Gymnasium's np_random_seed: -1 for a generator given without its seed)
+            integer(self.rng_seed, f"{what} rng_seed", minimum=-1)
+        if config.track_energy:
+            if self.energy is None:
+                raise ValueError(f"{where}: the snapshot has no energy account (track_energy)")
+            EnergyMeter.check_state(self.energy, f"{what} energy")
         if generator and self.rng is None:
             raise ValueError(f"{where}: a vector env's sub-env needs a snapshot with a generator (taken after a reset)")
         for recorded in (self.rng, None if self.noise is None else self.noise.block_start):
             if recorded is not None:
                 generator_from_state(recorded)  # (raises for an unknown kind or a malformed state)
+        check_picture_state(self.picture, f"{what} picture")
 
 
 # --------------------------------------------------------------------------------------------

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import re
 from typing import Any
 
 import gymnasium as gym
@@ -348,10 +349,12 @@ def test_a_malformed_snapshot_is_refused_before_any_sub_env_changes(field: str, 
     _run(venv, _actions(5, (2, 6), seed=4))
     twin = copy.deepcopy(venv)
     bad = dataclasses.replace(earlier.envs[1], **{field: value})
-    with pytest.raises(ValueError, match=r"malformed snapshot \(plant \(18,\), impedance \(12,\), signals \(67,\)\)"):
+    size = {"plant": 18, "impedance": 12, "signals": 67}[field]
+    message = rf"set_state: snapshot {field} must be {size} real numbers \(.*\), each .*; got shape {re.escape(str(value.shape))}"
+    with pytest.raises(ValueError, match=message):
         venv.set_state(bad, 0)
     # sub-env 0's part of the whole snapshot is fine, sub-env 1's is not: neither is applied
-    with pytest.raises(ValueError, match="malformed snapshot"):
+    with pytest.raises(ValueError, match=f"snapshot {field} must be {size} real numbers"):
         venv.set_state(VectorEnvState((earlier.envs[0], bad), earlier.autoreset))
     _assert_untouched(venv, twin, (2, 6))
 

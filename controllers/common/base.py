@@ -107,6 +107,8 @@ class ImpedancePolicy:
             batch = obs.shape[0]
         else:
             raise ValueError(f"observation must have shape ({OBS_SIZE},) or (B, {OBS_SIZE}), got {np.shape(observation)}")
+        if batch == 0:  # an empty batch: no voltages, and the state of the last batch stays as it is
+            return np.zeros((0, 6))
         flat = obs.reshape(-1)
         # (a dot product is the cheapest check of one row; a batch avoids BLAS threads)
         if not (math.isfinite(float(flat @ flat)) if batch == 1 else np.isfinite(flat).all()):
