@@ -123,6 +123,18 @@ def test_a_tampered_snapshot_is_refused_naming_the_field_and_changes_nothing(sna
     np.testing.assert_array_equal(env.step(np.ones(6))[0], twin.step(np.ones(6))[0])
 
 
+def test_a_tampered_energy_account_is_refused_naming_the_entry() -> None:
+    env = _env(track_energy=True)
+    env.reset(seed=0)
+    env.step(np.ones(6))
+    good = pe.get_state(env)
+    with pytest.raises(ValueError, match="snapshot energy must be a mapping of electrical_input, copper_loss"):
+        pe.set_state(env, dataclasses.replace(good, energy={"electrical_input": 1.0}))
+    with pytest.raises(ValueError, match=r"snapshot energy\['copper_loss'\] must be a real number"):
+        pe.set_state(env, dataclasses.replace(good, energy=dict(good.energy, copper_loss=np.nan)))
+    pe.set_state(env, good)
+
+
 def test_a_tampered_picture_of_a_rendering_env_is_refused(snapshot) -> None:
     """A rendering env's picture state is checked too (a trail of points, a drawn entry of five inputs)."""
     env = _env(render_mode="rgb_array")
