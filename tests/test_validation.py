@@ -313,26 +313,29 @@ def test_a_non_finite_signal_or_reward_ends_the_episode_with_the_last_finite_obs
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")  # (the NaN's arithmetic)
 @pytest.mark.parametrize("vector", [False, True])
 def test_every_state_entry_gone_non_finite_ends_the_episode_with_a_finite_observation(vector) -> None:
-    """Each of the 18 plant and 12 target-impedance state entries made NaN in a snapshot (so every signal of the
+    """Each of the 18 plant and 12 target-impedance state entries made NaN in the kernel (so every signal of the
     observation goes non-finite through an entry of its own, the last of x_t' too): the next step ends the episode
-    with a finite observation and reward; in a vector env that sub-env alone."""
-    from dataclasses import replace
-
+    with a finite observation and reward; in a vector env that sub-env alone.  (A snapshot with a NaN is refused, so
+    the NaN is written into the kernel's state after restoring a genuine one.)"""
     env = PumaImpedanceVectorEnv(2, wall_position=0.5) if vector else PumaImpedanceEnv(wall_position=0.5)
     env.reset(seed=3)
     action = np.full((2, 6) if vector else (6,), 5.0)
     for _ in range(300):  # (in contact: the force and its target are non-zero)
         env.step(action)
     snapshot = env.get_state(1) if vector else env.get_state()
+    sim = env.simulator
     for field, size in (("plant", 18), ("impedance", 12)):
         for k in range(size):
-            bad = np.array(getattr(snapshot, field))
-            bad[k] = np.nan
             if vector:
                 env.set_state(env.get_state(0), 0)  # (sub-env 0 continues from where it stands)
-                env.set_state(replace(snapshot, **{field: bad}), 1)
+                env.set_state(snapshot, 1)
+                if field == "plant":
+                    sim.plant.state[k // 6, 1, k % 6] = np.nan
+                else:
+                    sim.impedance.state[1, k] = np.nan
             else:
-                env.set_state(replace(snapshot, **{field: bad}))
+                env.set_state(snapshot)
+                (sim.plant.state if field == "plant" else sim.impedance.state)[k] = np.nan
             obs, reward, terminated, truncated, info = env.step(action)
             where = f"{field}[{k}]"
             assert np.isfinite(obs).all() and np.isfinite(reward).all(), where
