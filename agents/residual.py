@@ -119,7 +119,7 @@ class ResidualAction:
             per = "" if num_envs is None else f" for each of {num_envs} envs"
             raise ValueError(f"residual action must have 6 entries (one per motor){per}, got shape {np.shape(action)}")
         if not np.all(np.isfinite(a)):
-            raise ValueError(f"residual action must be finite, got {a.tolist()}")
+            raise ValueError(f"residual action must be finite, got {a.reshape(np.shape(action)).tolist()}")
         return np.clip(a, -1.0, 1.0)
 
     def command(

@@ -36,7 +36,9 @@ from .core import action_space, observation_space
 __all__ = ["config_of"]
 
 #: wrappers that change the stepping (one controller period would not be one env period)
-_STEPPING = ("MaxAndSkipObservation", "RepeatAction", "FrameStackObservation", "AtariPreprocessing")
+_STEPPING = ("MaxAndSkipObservation", "RepeatAction", "AtariPreprocessing")
+#: Gymnasium wrappers that change the observations without being ``ObservationWrapper``\ s
+_OBSERVATION = ("FrameStackObservation",)
 #: SB3 vector wrappers that change the observations
 _SB3_OBSERVATION = ("VecFrameStack", "VecExtractDictObs", "VecTransposeImage")
 
@@ -46,6 +48,8 @@ def _refusal(cls: type, layer: Any = None) -> str | None:
     name = cls.__name__
     if name in _STEPPING:
         return f"{name} changes the stepping (a controller acts once per control period)"
+    if name in _OBSERVATION:
+        return f"{name} changes the observations the controller reads (it stacks several)"
     if issubclass(cls, gym.ObservationWrapper):
         if name == "FlattenObservation":
             if layer is None or layer.observation_space == layer.env.observation_space:
