@@ -170,9 +170,11 @@ class EnvState:
 
     def check(self, config: EnvConfig, where: str = "set_state", *, generator: bool = False) -> None:
         """Refuse a snapshot of an env with other parameters (its continuation would differ), or one that cannot be
-        restored whole: malformed arrays or generator states, no energy account where ``config`` tracks energy, no
-        generator where one is needed (``generator``: a vector env's sub-env).  A kernel checks a snapshot with this
-        before it writes any of it, so a refused snapshot leaves the env as it was."""
+        restored whole: a field of the wrong type, an array of the wrong shape or not finite (the signals also beyond
+        float32), a malformed generator state, energy account or picture, no energy account where ``config`` tracks
+        energy, no generator where one is needed (``generator``: a vector env's sub-env); each ``ValueError`` names
+        the field.  A kernel checks a snapshot with this before it writes any of it, so a refused snapshot leaves the
+        env as it was."""
         if not isinstance(self, EnvState):  # pragma: no cover - guarded by the callers
             raise ValueError(f"{where}: expected an EnvState")
         if self.config_fingerprint != config.state_fingerprint:
