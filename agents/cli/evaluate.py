@@ -8,7 +8,7 @@ from agents.envs import CONDITION_SPECS, CONDITIONS, HELD_OUT_SEED
 from agents.hyperparams import ALGORITHMS
 from agents.residual import BASE_NAMES
 from controllers import CONTROLLERS
-from controllers.experiments.options import CommandError, check_writable_folder, episode_count, output_path, seed_int
+from controllers.experiments.options import CommandError, check_writable_folder, episode_count, input_path, output_path, seed_int
 
 
 def _conditions(text: str) -> tuple[str, ...]:
@@ -17,6 +17,11 @@ def _conditions(text: str) -> tuple[str, ...]:
     if bad or not values:
         raise argparse.ArgumentTypeError(f"conditions must be among {', '.join(CONDITIONS)}, got {text!r}")
     return values
+
+
+def _policy(text: str) -> str:
+    """A controller's name as given, or a model's path with a leading ``~`` made the home folder."""
+    return text if text in CONTROLLERS else str(input_path(text))
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -29,7 +34,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "episodes (JSON and Markdown). Conditions: "
         + "; ".join(f"{name}: {what}" for name, (_, what) in CONDITION_SPECS.items()) + ".",
     )
-    p.add_argument("--policy", required=True, help=f"a controller ({controllers}) or the path of a model .zip from train")
+    p.add_argument("--policy", type=_policy, required=True, help=f"a controller ({controllers}) or the path of a model .zip from train")
     p.add_argument("--base", choices=BASE_NAMES, default=None,
                    help="for a model: replace the base recorded in its run.json")
     p.add_argument("--algo", choices=ALGORITHMS, default=None,

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from agents.hyperparams import ALGORITHMS, HYPERPARAMS_DIR
 from agents.residual import BASE_NAMES
 from agents.training import MAX_ACTION_REPEAT, VEC_ENVS, TrainConfig
 from agents.envs import MAX_EVAL_CALLBACK_EPISODES, MAX_TRAINING_SEED
 from controllers.experiments.options import (
+    input_path,
     integer_in,
     nonnegative_float,
     nonnegative_int,
@@ -61,7 +61,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--voltage-rate", type=nonnegative_float, default=TrainConfig.voltage_rate, metavar="W",
                    help="opt-in smoothness term of the reward, -W * mean |u(k) - u(k-1)| / v_max per env step "
                    "(reward_weights={'voltage_rate': W}; default: %(default)s, off)")
-    p.add_argument("--hyperparams", type=Path, default=None,
+    p.add_argument("--hyperparams", type=input_path, default=None,
                    help=f"RL Zoo YAML file (default: {hyper}/<algo>.yml)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a hyperparameter (YAML value), e.g. --set learning_rate=1e-3; repeatable")

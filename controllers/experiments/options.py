@@ -26,6 +26,7 @@ __all__ = [
     "seed_int",
     "integer_in",
     "output_path",
+    "input_path",
     "MAX_COUNT",
     "MAX_SEED",
     "episode_count",
@@ -105,6 +106,14 @@ def episode_count(text: str) -> int:
 def output_path(text: str) -> Path:
     """A path to write to: not empty (an empty ``--out ""`` would silently mean the current folder); a leading ``~``
     the shell left alone (``--out=~/study``) is the home folder, as the shell would have made it."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError(f"must be a path, got {text!r}")
+    return Path(text).expanduser()
+
+
+def input_path(text: str) -> Path:
+    """A path to read from: not empty; a leading ``~`` the shell left alone (``--hyperparams=~/hp.yml``) is the
+    home folder, as for :func:`output_path`."""
     if not text.strip():
         raise argparse.ArgumentTypeError(f"must be a path, got {text!r}")
     return Path(text).expanduser()
