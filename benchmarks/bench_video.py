@@ -25,11 +25,16 @@ from controllers import make_controller
 from controllers.experiments.options import CommandError, check_writable_file, check_writable_folder, run_script, write_file
 
 
+#: the file-name prefix of the recorded video (Gymnasium's own default)
+VIDEO_PREFIX = "rl-video"
+
+
 def record(out: Path, steps: int, render_every: int | None, seed: int = 0) -> dict:
     """Record one episode of ``steps`` steps into ``out``; the measured figures."""
     t0 = time.perf_counter()
     env = gym.make("PumaImpedance-v0", render_mode="rgb_array", render_every=render_every, max_episode_steps=steps)
-    env = RecordVideo(env, str(out), episode_trigger=lambda episode: episode == 0, disable_logger=True)
+    env = RecordVideo(env, str(out), episode_trigger=lambda episode: episode == 0, name_prefix=VIDEO_PREFIX,
+                      disable_logger=True)
     controller = make_controller("fs", env)
     obs, info = env.reset(seed=seed)
     done = False
@@ -47,7 +52,7 @@ def record(out: Path, steps: int, render_every: int | None, seed: int = 0) -> di
 
     from moviepy import VideoFileClip
 
-    (path,) = sorted(out.glob("*.mp4"))
+    path = out / f"{VIDEO_PREFIX}-episode-0.mp4"  # (RecordVideo's name of episode 0: other files in out stay theirs)
     with VideoFileClip(str(path)) as clip:
         duration = float(clip.duration)
     return {
