@@ -80,7 +80,7 @@ def test_feedforward_removes_the_kd_over_kp_lag_in_closed_loop(kp, kd):
         lags.append(kd / kp * np.sqrt(np.mean(speed[record.time[1:] > 1.0] ** 2)))
     lag = lags[0]
     assert 0.85 * lag < errors[0] - errors[1] < 1.02 * lag
-    assert errors[1] < 0.35 * errors[0] and errors[1] < 3e-3
+    assert errors[1] < errors[0] / 3 and errors[1] < 3e-3  # (the page: under 3 mm and a third of it)
 
 
 #: wall -> (env arguments, bound on RMS ||x - x_t|| (m), on its max (m), on mean |du| (V))
