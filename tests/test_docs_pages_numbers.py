@@ -16,15 +16,14 @@ from __future__ import annotations
 
 import csv
 import functools
-import json
 import math
 import re
 from decimal import ROUND_HALF_EVEN, Decimal
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+from test_docs_numbers import ROOT, _json, _units, assert_printed, f, sig, unit  # (the same reading and formatting)
+
 REPRO = "docs/reproduction/README.md"
 ROBUST = "docs/robustness/README.md"
 FEEDFORWARD = "docs/feedforward.md"
@@ -32,44 +31,6 @@ FEEDFORWARD_TABLE = "docs/feedforward_table.md"
 PHYSICS = "docs/physics.md"
 PARAMETERS = "docs/parameters.md"
 AGENTS = "agents/README.md"
-
-# ----------------------------------------------------------------------------------- reading
-
-
-@functools.lru_cache(maxsize=None)
-def _json(rel: str):
-    return json.loads((ROOT / rel).read_text(encoding="utf-8"))
-
-
-@functools.lru_cache(maxsize=None)
-def _units(rel: str) -> tuple[str, ...]:
-    """The page cut into table rows (one unit per row) and paragraphs (lines joined by spaces)."""
-    text = (ROOT / rel).read_text(encoding="utf-8")
-    units: list[str] = []
-    for block in re.split(r"\n[ \t]*\n", text):
-        lines = [line.strip() for line in block.splitlines() if line.strip()]
-        if not lines:
-            continue
-        if all(line.startswith("|") for line in lines):
-            units.extend(lines)
-        else:
-            units.append(" ".join(lines))
-    return tuple(units)
-
-
-def unit(rel: str, label: str) -> str:
-    """The one paragraph or table row of the page that contains ``label``."""
-    found = [u for u in _units(rel) if label in u]
-    assert len(found) == 1, f"{rel}: {len(found)} paragraphs/rows contain {label!r}"
-    return found[0]
-
-
-def assert_printed(rel: str, label: str, expected: str) -> None:
-    """``expected`` (figures from the output in the page's words) occurs in the labelled unit, not
-    as part of a longer number."""
-    text = unit(rel, label)
-    pattern = r"(?<![\d.,])" + re.escape(expected) + r"(?!\.?\d)"
-    assert re.search(pattern, text), f"{rel}: {expected!r} not in the unit labelled {label!r}:\n{text}"
 
 
 def cells(row: str) -> list[str]:
@@ -80,27 +41,9 @@ def cells(row: str) -> list[str]:
 # -------------------------------------------------------------------------------- formatting
 
 
-def f(x: float, nd: int) -> str:
-    return f"{x:.{nd}f}"
-
-
-def neg(x: float, nd: int) -> str:
-    """A figure as the pages print it (Unicode minus)."""
-    return ("−" if x < 0 else "") + f(abs(x), nd)
-
-
 def signed(x: float, nd: int = 2) -> str:
     """A rank correlation as the pages print it: always signed, Unicode minus."""
     return ("−" if x < 0 else "+") + f(abs(x), nd)
-
-
-def sig(x: float, n: int = 3) -> str:
-    """n significant figures, trailing zeros kept, thousands with commas."""
-    exponent = math.floor(math.log10(abs(x)))
-    decimals = n - 1 - exponent
-    if decimals > 0:
-        return f"{x:.{decimals}f}"
-    return f"{int(round(x, decimals)):,}"
 
 
 def half_even(x: float, nd: int) -> str:
