@@ -87,6 +87,35 @@ def test_robustness_runs_paired_randomized_episodes(tmp_path):
     assert replaced["episodes"] == 3 and set(replaced["summary"]) == {"fs|noise on"}
 
 
+def test_robustness_refuses_a_folder_of_another_study_before_any_episode(tmp_path, monkeypatch, capsys):
+    """A folder holding a study with other settings is refused before the study runs (not after hours), naming
+    each setting that differs; the same settings regenerate the same bytes; --overwrite replaces the study."""
+    import controllers.experiments.robustness as robustness
+
+    out = tmp_path / "study"
+    base = ["robustness", "--episodes", "2", "--chunk-size", "2", "--noise", "off", "--controllers", "fs",
+            "--no-progress", "--out", str(out)]  # fmt: skip
+    assert main(base) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    ran = []
+    real_run_jobs = robustness.run_jobs
+    monkeypatch.setattr(robustness, "run_jobs", lambda *a, **k: ran.append(1) or real_run_jobs(*a, **k))
+    capsys.readouterr()
+    for extra, named in ((["--episodes", "3"], "episodes 2 -> 3"), (["--noise", "both"], "noise off -> noise off and noise on"),
+                         (["--controllers", "fs,voltage"], "controllers ['fs'] -> ['fs', 'voltage']"),
+                         (["--force-bound", "90"], "force_bound 150.0 -> 90.0"), (["--error-bound", "3"], "error_bound 0.005 -> 0.003"),
+                         (["--seed", "7"], "seed 1000 -> 7"), (["--wall-stiffness", "1", "2"], "'wall_stiffness': [1.0, 2.0]")):  # fmt: skip
+        assert main([*base, *extra]) == 2, extra
+        err = capsys.readouterr().err
+        assert "holds a study with other settings" in err and named in err and "nothing run" in err, (extra, err)
+    assert not ran  # (no episode ran for any of them)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before and sorted(p.name for p in tmp_path.iterdir()) == ["study"]
+    assert main(base) == 0 and ran  # the same settings: run, and the same bytes rewritten
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert main([*base, "--episodes", "3", "--overwrite"]) == 0
+    assert json.loads((out / "robustness.json").read_text())["episodes"] == 3
+
+
 def test_robustness_does_not_depend_on_how_the_chunks_are_spread(tmp_path):
     """The same study in process and through Ray (two workers): byte-identical statistics and episodes."""
     from controllers.experiments.robustness import run_robustness

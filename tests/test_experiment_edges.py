@@ -196,7 +196,8 @@ def test_write_outputs_lists_at_most_five_changed_files_and_writes_none(tmp_path
         write_outputs(out, produce)
     assert sorted(p.name for p in out.iterdir()) == [f"f{i}.txt" for i in range(7)]
     assert all((out / f"f{i}.txt").read_text() == "old" for i in range(7))
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # (the staging folder is gone)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "out-new"]  # (no staging folder; the new results kept)
+    assert sorted(p.name for p in (tmp_path / "out-new").iterdir()) == ["extra.txt"] + [f"f{i}.txt" for i in range(7)]
     (out / "f5.txt").write_text("new")
     (out / "f6.txt").write_text("new")
     with pytest.raises(CommandError, match=r"\(f0.txt, f1.txt, f2.txt, f3.txt, f4.txt\): nothing written"):  # (exactly five)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import shutil
 import sys
 import tempfile
 from pathlib import Path
@@ -26,6 +27,7 @@ __all__ = [
     "seed_int",
     "integer_in",
     "output_path",
+    "OVERWRITE_HELP",
     "input_path",
     "MAX_COUNT",
     "MAX_SEED",
@@ -194,13 +196,20 @@ def check_writable_folder(path: str | Path, option: str = "--out") -> None:
     _probe(anchor, option)
 
 
+#: ``--overwrite``'s help for the commands that write through :func:`write_outputs`
+OVERWRITE_HELP = ("replace results in --out that differ from the new ones (by default an --out whose files would change "
+                  "is refused: nothing is written there, and the new results are kept in OUT-new; identical files are "
+                  "rewritten)")
+
+
 def write_outputs(out: str | Path, produce: Callable[[Path], _T], overwrite: bool = False) -> _T:
     """Run ``produce(folder)`` into a fresh folder beside ``out``, then move its files into ``out``.
 
     A file already in ``out`` is replaced only if the new one has the same bytes (regenerating a
-    committed result loses nothing) or with ``overwrite``; otherwise nothing is written and
-    :class:`CommandError` names the files that would change.  Files of ``out`` that ``produce``
-    does not write are left alone.
+    committed result loses nothing) or with ``overwrite``; otherwise nothing is written into ``out``,
+    the new results are kept in a new folder beside it (``OUT-new``, ``OUT-new-2``, ...: a long run
+    is not lost) and :class:`CommandError` names both.  Files of ``out`` that ``produce`` does not
+    write are left alone.  If ``produce`` fails, nothing is written or kept.
 
     :param out: the output folder (created).
     :param produce: writes the outputs into the folder it is given; its result is returned.
@@ -211,21 +220,43 @@ def write_outputs(out: str | Path, produce: Callable[[Path], _T], overwrite: boo
     anchor = out.resolve().parent  # (the staging folder beside out, or in its nearest existing ancestor)
     while not anchor.exists():
         anchor = anchor.parent
-    with tempfile.TemporaryDirectory(dir=anchor, prefix=f".{out.name}-") as tmp:
-        staging = Path(tmp)
+    staging = Path(tempfile.mkdtemp(dir=anchor, prefix=f".{out.name}-"))
+    try:
         result = produce(staging)
         files = sorted(p.relative_to(staging) for p in staging.rglob("*") if p.is_file())
         changed = [rel for rel in files if (out / rel).is_file() and (out / rel).read_bytes() != (staging / rel).read_bytes()]
         if changed and not overwrite:
             shown = ", ".join(str(rel) for rel in changed[:5]) + (" ..." if len(changed) > 5 else "")
+            kept = _kept_folder(out)
+            os.replace(staging, kept)
+            os.chmod(kept, 0o777 & ~_umask())  # (mkdtemp's folder is private: the kept one is an ordinary folder)
             raise CommandError(
-                f"{out} already holds different results ({shown}): nothing written; use --out elsewhere, or --overwrite"
+                f"{out} already holds different results ({shown}): nothing written there; the new results are in "
+                f"{kept} (compare, then move them in), or rerun with --overwrite"
             )
         for rel in files:
             target = out / rel
             target.parent.mkdir(parents=True, exist_ok=True)
             os.replace(staging / rel, target)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
     return result
+
+
+def _kept_folder(out: Path) -> Path:
+    """The first of ``OUT-new``, ``OUT-new-2``, ... that does not exist, beside ``out``."""
+    out = out.resolve()  # (``--out .`` has no name of its own)
+    candidate, k = out.with_name(f"{out.name}-new"), 1
+    while candidate.exists():
+        k += 1
+        candidate = out.with_name(f"{out.name}-new-{k}")
+    return candidate
+
+
+def _umask() -> int:
+    umask = os.umask(0)
+    os.umask(umask)
+    return umask
 
 
 def write_file(path: str | Path, text: str, option: str, overwrite: bool = False) -> None:
@@ -244,9 +275,7 @@ def write_file(path: str | Path, text: str, option: str, overwrite: bool = False
         raise CommandError(f"{option}: {path} exists with different content: nothing written; choose another path, or --overwrite")
     with tempfile.NamedTemporaryFile("w", dir=path.resolve().parent, prefix=f".{path.name}-", delete=False) as fh:
         fh.write(text)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(fh.name, 0o666 & ~umask)  # (a temporary file is private: the output gets the mode of any new file)
+    os.chmod(fh.name, 0o666 & ~_umask())  # (a temporary file is private: the output gets the mode of any new file)
     os.replace(fh.name, path)
 
 

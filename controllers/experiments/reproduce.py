@@ -24,7 +24,7 @@ import numpy as np
 from puma_impedance_env.reporting import format_value, markdown_table, write_json
 
 from ..registry import CONTROLLERS, make_controller
-from .options import output_path, seed_int, write_outputs
+from .options import OVERWRITE_HELP, output_path, seed_int, write_outputs
 
 __all__ = ["RUNS", "CLAIMS", "run_reproduction", "verdicts", "add_parser"]
 
@@ -315,9 +315,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=output_path, default="docs/reproduction", help="output directory (default: %(default)s)")
     p.add_argument("--seed", type=seed_int, default=0,
                    help="reset seed (default: %(default)s; the nominal scenario is deterministic)")  # fmt: skip
-    p.add_argument("--overwrite", action="store_true",
-                   help="replace results in OUT that differ from the new ones (by default an OUT whose files would "
-                   "change is refused, nothing written; identical files are rewritten)")  # fmt: skip
+    p.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     p.set_defaults(func=_main)
 
 

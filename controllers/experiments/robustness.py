@@ -38,6 +38,7 @@ from __future__ import annotations
 import argparse
 import csv
 import io
+import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -58,7 +59,7 @@ from puma_impedance_env.validation import integer
 
 from ..registry import CONTROLLERS, make_controller
 from .jobs import EXECUTORS, run_jobs
-from .options import CommandError, episode_count, output_path, positive_float, positive_int, seed_int, write_outputs
+from .options import OVERWRITE_HELP, CommandError, episode_count, output_path, positive_float, positive_int, seed_int, write_outputs
 
 __all__ = [
     "STUDY",
@@ -298,6 +299,75 @@ def failure_by_range(rows: Sequence[dict[str, Any]], failed: Sequence[bool], bin
     return out
 
 
+def study_settings(
+    episodes: int = DEFAULT_EPISODES,
+    seed: int = DEFAULT_SEED,
+    noise: str = "both",
+    randomization: dict[str, Any] | None = None,
+    controllers: Sequence[str] = STUDY,
+    chunk_size: int = DEFAULT_CHUNK,
+    force_bound: float = DEFAULT_FORCE_BOUND,
+    error_bound: float = DEFAULT_ERROR_BOUND,
+    range_bins: int = RANGE_BINS,
+) -> tuple[dict[str, Any], list[bool]]:
+    """A study's settings, checked, as ``robustness.json`` records them (everything but its ``summary``), and its
+    noise settings (``False``: off, ``True``: on).  The arguments are :func:`run_robustness`'s."""
+    from puma_impedance_env import DomainRandomization, SensorNoise
+
+    episodes = integer(episodes, "episodes", minimum=1)
+    seed = integer(seed, "seed", minimum=0)
+    chunk_size = integer(chunk_size, "chunk_size", minimum=1)
+    range_bins = integer(range_bins, "range_bins", minimum=1)
+    range_bins = min(range_bins, episodes)  # (the groups are of at least one episode; the record says how many)
+    if noise not in NOISE_SETTINGS:
+        raise ValueError(f"noise must be 'off', 'on' or 'both', got {noise!r}")
+    unknown = [c for c in controllers if c not in CONTROLLERS]
+    if unknown or not controllers or len(set(controllers)) != len(controllers):
+        raise ValueError(
+            f"controllers must be one or more distinct registered names ({', '.join(CONTROLLERS)}), got {list(controllers)}"
+        )
+    ranges = DomainRandomization.coerce(randomization or True)
+    header = {
+        "episodes": episodes,
+        "seed": seed,
+        "chunk_size": chunk_size,
+        "controllers": list(controllers),
+        "randomization": {f: getattr(ranges, f) for f in ranges.__dataclass_fields__},
+        "sensor_noise": SensorNoise().__dict__,
+        "saturation_limit_percent": SATURATION_LIMIT,
+        "force_bound": force_bound,
+        "error_bound": error_bound,
+        "range_bins": range_bins,
+    }
+    return header, {"off": [False], "on": [True], "both": [False, True]}[noise]
+
+
+def refuse_other_settings(out: Path, header: dict[str, Any], settings: Sequence[bool]) -> None:
+    """Before a study runs: a ``robustness.json`` in ``out`` recorded with other settings (or noise columns) would
+    be refused after the run, so :class:`CommandError` names the settings that differ now, before any episode.
+
+    :param out: the output folder.
+    :param header, settings: :func:`study_settings` of the study to run.
+    """
+    path = Path(out).expanduser() / "robustness.json"
+    if not path.is_file():
+        return
+    try:
+        recorded = json.loads(path.read_text())
+        recorded_columns = list(recorded["summary"])
+    except (ValueError, KeyError, TypeError):
+        return  # (not a study this command wrote: the run's byte comparison decides)
+    new = json.loads(json.dumps(header))
+    differ = [f"{key} {recorded.get(key)!r} -> {value!r}" for key, value in new.items() if recorded.get(key) != value]
+    recorded_noise = list(dict.fromkeys(column.split("|", 1)[-1] for column in recorded_columns))
+    noise = ["noise on" if noisy else "noise off" for noisy in settings]
+    if recorded_noise != noise:
+        differ.append(f"{' and '.join(recorded_noise)} -> {' and '.join(noise)}")
+    if differ:
+        raise CommandError(f"--out {out} holds a study with other settings ({'; '.join(differ)}): nothing run; "
+                           "choose another --out, or --overwrite")  # fmt: skip
+
+
 def run_robustness(
     out: Path,
     episodes: int = DEFAULT_EPISODES,
@@ -331,24 +401,10 @@ def run_robustness(
     :param progress: a progress bar over the jobs.
     :param range_bins: groups of the failure probability against each parameter (at most ``episodes``).
     """
-    from puma_impedance_env import DomainRandomization, SensorNoise
-
-    episodes = integer(episodes, "episodes", minimum=1)
-    seed = integer(seed, "seed", minimum=0)
-    chunk_size = integer(chunk_size, "chunk_size", minimum=1)
-    range_bins = integer(range_bins, "range_bins", minimum=1)
-    range_bins = min(range_bins, episodes)  # (the groups are of at least one episode; the record says how many)
-    if noise not in NOISE_SETTINGS:
-        raise ValueError(f"noise must be 'off', 'on' or 'both', got {noise!r}")
-    unknown = [c for c in controllers if c not in CONTROLLERS]
-    if unknown or not controllers or len(set(controllers)) != len(controllers):
-        raise ValueError(
-            f"controllers must be one or more distinct registered names ({', '.join(CONTROLLERS)}), got {list(controllers)}"
-        )
-    ranges = DomainRandomization.coerce(randomization or True)
-    overrides = {f: getattr(ranges, f) for f in ranges.__dataclass_fields__}
-    settings = {"off": [False], "on": [True], "both": [False, True]}[noise]
-    chunks = plan_chunks(list(controllers), settings, episodes, seed, chunk_size, overrides)
+    header, settings = study_settings(episodes, seed, noise, randomization, controllers, chunk_size, force_bound,
+                                      error_bound, range_bins)  # fmt: skip
+    controllers, overrides, range_bins = header["controllers"], header["randomization"], header["range_bins"]
+    chunks = plan_chunks(controllers, settings, header["episodes"], header["seed"], header["chunk_size"], overrides)
     results = run_jobs(run_chunk, chunks, executor, address, workers, progress=progress)
     grouped: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for chunk, rows in zip(chunks, results):
@@ -356,19 +412,7 @@ def run_robustness(
     summary = {f"{name}|{setting}": summarize(rows, force_bound, error_bound, range_bins)
                for (name, setting), rows in grouped.items()}  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)
-    payload = {
-        "episodes": episodes,
-        "seed": seed,
-        "chunk_size": chunk_size,
-        "controllers": list(controllers),
-        "randomization": overrides,
-        "sensor_noise": SensorNoise().__dict__,
-        "saturation_limit_percent": SATURATION_LIMIT,
-        "force_bound": force_bound,
-        "error_bound": error_bound,
-        "range_bins": range_bins,
-        "summary": summary,
-    }
+    payload = {**header, "summary": summary}
     write_json(out / "robustness.json", payload)
     (out / "episodes.csv").write_text(_csv([r for rows in grouped.values() for r in rows]))
     (out / "robustness.md").write_text(_tables(payload, grouped))
@@ -577,8 +621,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--range-bins", type=positive_int, default=RANGE_BINS,
                    help="groups of equal count of the failure probability against each parameter (default: %(default)s)")
     p.add_argument("--overwrite", action="store_true",
-                   help="replace results in --out that differ from the new ones (by default an --out whose files "
-                   "would change is refused, nothing written; identical files are rewritten)")  # fmt: skip
+                   help=OVERWRITE_HELP + "; an --out holding a study with other settings is refused before it runs")
     ranges = DomainRandomization()
     g = p.add_argument_group("randomization ranges (relative factors unless noted)")
     for name, what in RANGE_OPTIONS:
@@ -601,6 +644,10 @@ def _main(args: argparse.Namespace) -> int:
         raise CommandError(f"--executor serial runs in process: not with {'--workers' if args.workers else '--address'}")
     executor = "ray" if (args.workers or args.address) else (args.executor or "serial")
     out = Path(args.out)
+    if not args.overwrite:
+        refuse_other_settings(out, *study_settings(args.episodes, args.seed, args.noise, overrides, controllers,
+                                                   args.chunk_size, args.force_bound, args.error_bound / 1e3,
+                                                   range_bins=args.range_bins))  # fmt: skip
     payload = write_outputs(out, lambda folder: run_robustness(
         folder, args.episodes, args.seed, args.noise, overrides, controllers, args.chunk_size, executor, args.address,
         args.workers, args.force_bound, args.error_bound / 1e3, progress=not args.no_progress, range_bins=args.range_bins,
