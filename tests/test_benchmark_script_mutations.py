@@ -561,7 +561,6 @@ def test_bench_video_refuses_a_non_empty_out_folder_before_recording(monkeypatch
 
 # --- compiled_kinematics.py --------------------------------------------------------------------------------------
 def test_compiled_kinematics_run_derives_saving_and_ratios_from_the_timed_blocks(monkeypatch):
-    pytest.importorskip("numba")
     module = _load("compiled_kinematics")
     n = 4
 
