@@ -55,7 +55,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from controllers.experiments.jobs import run_jobs
+from controllers.experiments.jobs import PARTIAL, JobStore, run_stored_jobs
 from controllers.experiments.options import MAX_COUNT, MAX_EPISODES
 from puma_impedance_env.reporting import Estimate, mean_ci
 from puma_impedance_env.validation import integer
@@ -427,81 +427,12 @@ def run_job(job: Job) -> dict[str, Any]:
     return result
 
 
-PARTIAL = ".partial"
-"""Folder under ``out`` that keeps each finished job's result until the study is written: a rerun of an interrupted
-study (same grid) reuses them, so an interruption costs only the jobs that were running."""
-
-
-def code_fingerprint() -> str:
-    """A digest of what a job's result depends on besides the job: the project's source files
-    (``puma_impedance_env``, ``controllers``, ``agents``) and the versions of the numerical libraries."""
-    import hashlib
-    from importlib.metadata import PackageNotFoundError, version
-
-    digest = hashlib.sha256()
-    root = Path(__file__).resolve().parent.parent
-    for package in ("puma_impedance_env", "controllers", "agents"):
-        for path in sorted((root / package).rglob("*.py")):
-            digest.update(str(path.relative_to(root)).encode())
-            digest.update(path.read_bytes())
-    for name in ("numpy", "scipy", "pin", "torch", "stable-baselines3", "gymnasium"):
-        try:
-            digest.update(f"{name}={version(name)}".encode())
-        except PackageNotFoundError:
-            digest.update(f"{name}=absent".encode())
-    return digest.hexdigest()
-
-
-class _JobStore:
-    """Finished jobs' results under ``out/.partial/<name>.pkl``, each with the job it answers and the code that
-    answered it (:func:`code_fingerprint`): reused only if both are equal."""
-
-    def __init__(self, folder: Path) -> None:
-        self.folder = folder
-        self.fingerprint = code_fingerprint()
-
-    def load(self, job: Job) -> dict[str, Any] | None:
-        import pickle
-
-        path = self.folder / f"{job.name}.pkl"
-        if not path.exists():
-            return None
-        try:
-            stored_job, fingerprint, result = pickle.loads(path.read_bytes())
-        except Exception:  # (a file cut by the interruption, or of an older layout: run the job again)
-            return None
-        return result if stored_job == job and fingerprint == self.fingerprint else None
-
-    def save(self, job: Job, result: dict[str, Any]) -> None:
-        import pickle
-
-        self.folder.mkdir(parents=True, exist_ok=True)
-        tmp = self.folder / f"{job.name}.pkl.tmp"
-        tmp.write_bytes(pickle.dumps((job, self.fingerprint, result)))
-        tmp.replace(self.folder / f"{job.name}.pkl")  # (atomic: a file is whole or absent)
-
-
 def _dispatch(config: CompareConfig, jobs: Sequence[Job], log: Callable[[str], None]) -> list[dict[str, Any]]:
     """Every job's result, in the order of ``jobs`` (whatever order they finished in). Results of an interrupted run of
-    the same grid (in ``out/.partial``) are reused; each new result is stored there as soon as it arrives."""
-    store = _JobStore(config.out / PARTIAL)
-    results: list[dict[str, Any] | None] = [store.load(job) for job in jobs]
-    reused = sum(r is not None for r in results)
-    if reused:
-        log(f"compare: reusing {reused} finished job(s) of an interrupted run ({store.folder})")
-    todo = [i for i, r in enumerate(results) if r is None]
-    done_count = reused
-
-    def arrived(k: int, result: dict[str, Any]) -> None:
-        nonlocal done_count
-        i = todo[k]
-        results[i] = result
-        store.save(jobs[i], result)
-        done_count += 1
-        log(f"[{done_count}/{len(jobs)}] {jobs[i].name} done")
-
-    run_jobs(run_job, [jobs[i] for i in todo], config.executor, config.address, config.num_cpus, on_result=arrived)
-    return [r for r in results if r is not None]
+    the same grid (in ``out/.partial``, :class:`~controllers.experiments.jobs.JobStore`) are reused; each new result is
+    stored there as soon as it arrives."""
+    return run_stored_jobs(run_job, jobs, JobStore(config.out / PARTIAL), config.executor, config.address,
+                           config.num_cpus, log=lambda line: log(f"compare: {line}" if line.startswith("reusing") else line))  # fmt: skip
 
 
 # --- statistics ------------------------------------------------------------------------------------

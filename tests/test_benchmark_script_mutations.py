@@ -587,6 +587,8 @@ def test_compiled_kinematics_run_derives_saving_and_ratios_from_the_timed_blocks
     monkeypatch.setattr(module, "_Laws", Laws)
     monkeypatch.setattr(module, "_Stepping", Stepping)
     monkeypatch.setattr(module, "_timer", lambda fn, block_seconds: fn)
+    real_version = module.importlib.metadata.version  # (the record names Numba's version: CI's venv has no Numba)
+    monkeypatch.setattr(module.importlib.metadata, "version", lambda name: "0.0" if name == "numba" else real_version(name))
     size = module.run(repeats=3, block_seconds=0.1)["sizes"][str(n)]
     assert size["us_per_call"] == pytest.approx({"forward/numpy": 10.0, "forward/numba": 4.0,
                                                  "pose_and_rate/numpy": 8.0, "pose_and_rate/numba": 2.0})  # fmt: skip

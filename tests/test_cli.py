@@ -542,7 +542,7 @@ def test_robustness_passes_every_option_on_in_its_units(tmp_path, monkeypatch) -
         7, 3, "off", ("fs", "voltage"), 5, "serial", None, None)
     assert ranges == {"wall_stiffness": (0.5, 2.0), "resistance": (0.9, 1.1)}
     assert force == 120.0 and error == pytest.approx(2.5e-3, rel=1e-15)
-    assert seen["kwargs"] == {"progress": False, "range_bins": 3}
+    assert seen["kwargs"] == {"progress": False, "range_bins": 3, "store": tmp_path / "r" / ".partial"}
     assert (tmp_path / "r" / "robustness.md").read_text() == "# table\n"
     seen.clear()
     assert main(["robustness", "--out", str(tmp_path / "d")]) == 0  # the defaults
@@ -551,7 +551,7 @@ def test_robustness_passes_every_option_on_in_its_units(tmp_path, monkeypatch) -
         robustness.DEFAULT_EPISODES, robustness.DEFAULT_SEED, "both", {}, robustness.STUDY, robustness.DEFAULT_CHUNK,
         "serial")  # fmt: skip
     assert force == robustness.DEFAULT_FORCE_BOUND and error == pytest.approx(robustness.DEFAULT_ERROR_BOUND, rel=1e-15)
-    assert seen["kwargs"] == {"progress": True, "range_bins": robustness.RANGE_BINS}
+    assert seen["kwargs"] == {"progress": True, "range_bins": robustness.RANGE_BINS, "store": tmp_path / "d" / ".partial"}
 
 
 def test_train_passes_every_option_on_to_its_config(tmp_path, monkeypatch) -> None:

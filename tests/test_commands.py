@@ -98,8 +98,8 @@ def test_robustness_refuses_a_folder_of_another_study_before_any_episode(tmp_pat
     assert main(base) == 0
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     ran = []
-    real_run_jobs = robustness.run_jobs
-    monkeypatch.setattr(robustness, "run_jobs", lambda *a, **k: ran.append(1) or real_run_jobs(*a, **k))
+    real_run_chunk = robustness.run_chunk
+    monkeypatch.setattr(robustness, "run_chunk", lambda chunk: ran.append(1) or real_run_chunk(chunk))
     capsys.readouterr()
     for extra, named in ((["--episodes", "3"], "episodes 2 -> 3"), (["--noise", "both"], "noise off -> noise off and noise on"),
                          (["--controllers", "fs,voltage"], "controllers ['fs'] -> ['fs', 'voltage']"),
@@ -114,6 +114,38 @@ def test_robustness_refuses_a_folder_of_another_study_before_any_episode(tmp_pat
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
     assert main([*base, "--episodes", "3", "--overwrite"]) == 0
     assert json.loads((out / "robustness.json").read_text())["episodes"] == 3
+
+
+def test_an_interrupted_robustness_study_reruns_only_its_unfinished_chunks(tmp_path, monkeypatch, capsys):
+    """Ctrl-C during a study keeps its finished chunks in OUT/.partial; the same command then runs only the others and
+    writes the bytes of an uninterrupted run; the store is gone once the study is written."""
+    import controllers.experiments.robustness as robustness
+
+    args = ["robustness", "--episodes", "4", "--chunk-size", "2", "--noise", "both", "--controllers", "fs",
+            "--no-progress"]  # fmt: skip
+    assert main([*args, "--out", str(tmp_path / "whole")]) == 0  # 4 chunks: 2 noise settings x 2 of 2 seeds
+    real_run_chunk = robustness.run_chunk
+    ran: list[str] = []
+
+    def run_chunk(chunk):
+        ran.append(chunk.name)
+        if len(ran) == 3:
+            raise KeyboardInterrupt  # cut during the third chunk
+        return real_run_chunk(chunk)
+
+    monkeypatch.setattr(robustness, "run_chunk", run_chunk)
+    out = tmp_path / "cut"
+    assert main([*args, "--out", str(out)]) == 130
+    assert sorted(p.name for p in (out / ".partial").iterdir()) == sorted(f"{name}.pkl" for name in ran[:2])
+    assert not (out / "robustness.json").exists()
+    capsys.readouterr()
+    assert main([*args, "--out", str(out)]) == 0
+    chunks = [f"fs_noise-{noise}_seeds-{seeds}" for noise in ("off", "on") for seeds in ("1000-1001", "1002-1003")]
+    assert ran == chunks[:3] + chunks[2:]  # the rerun ran the cut chunk and the one never started, no other
+    assert "reusing 2 finished job(s)" in capsys.readouterr().out
+    for name in ("robustness.json", "episodes.csv", "robustness.md", "robustness.png", "parameters.png"):
+        assert (out / name).read_bytes() == (tmp_path / "whole" / name).read_bytes(), name
+    assert not (out / ".partial").exists()
 
 
 def test_robustness_does_not_depend_on_how_the_chunks_are_spread(tmp_path):

@@ -12,6 +12,7 @@ from agents import compare
 from agents.compare import DEFAULT, QUICK, CompareConfig, policy_label, policy_name, summarize_results, verdicts
 from agents.envs import CONDITIONS, HELD_OUT_CONDITIONS, condition_kwargs
 from agents.hyperparams import ALGORITHMS
+from controllers.experiments.jobs import JobStore, code_fingerprint
 
 
 def _episode(rms: float, du: float = 0.05, freq: float = 2.0, sat: float = 0.0, ret: float = -500.0) -> dict:
@@ -255,17 +256,17 @@ def test_stored_results_of_an_interrupted_run_are_reused_only_by_the_same_job_an
     """``.partial``: a result stored by other code (or for another job) is run again, never mixed in."""
     job = compare.Job(kind="base", base="fs", algo=None, seed=0, training="nominal", variant="default", timesteps=0,
                       eval_freq=1, episodes=1, n_envs=1, eval_episodes=1, overrides={})  # fmt: skip
-    store = compare._JobStore(tmp_path)
+    store = JobStore(tmp_path)
     assert store.load(job) is None
     store.save(job, {"answer": 1})
-    assert compare._JobStore(tmp_path).load(job) == {"answer": 1}  # same job, same code: reused
+    assert JobStore(tmp_path).load(job) == {"answer": 1}  # same job, same code: reused
     other_job = compare.Job(**{**job.__dict__, "seed": 1})
     (tmp_path / f"{other_job.name}.pkl").write_bytes((tmp_path / f"{job.name}.pkl").read_bytes())
     assert store.load(other_job) is None  # a stored result answers its own job only
-    changed = compare._JobStore(tmp_path)
+    changed = JobStore(tmp_path)
     changed.fingerprint = "another version of the code"
     assert changed.load(job) is None
-    assert compare.code_fingerprint() == store.fingerprint  # (deterministic)
+    assert code_fingerprint() == store.fingerprint  # (deterministic)
     (tmp_path / f"{job.name}.pkl").write_bytes(b"cut short")
     assert store.load(job) is None
 

@@ -19,6 +19,7 @@ from agents import compare
 from agents.compare import CompareConfig, summarize_results, verdicts
 from agents.envs import CONDITIONS, HELD_OUT_CONDITIONS, MAX_TRAINING_SEED
 from agents.evaluation import scalar_metrics
+from controllers.experiments import jobs
 from puma_impedance_env.reporting import Estimate
 
 STEPS = np.arange(0, 11) * 1000
@@ -128,17 +129,17 @@ def test_the_code_fingerprint_follows_the_sources_and_the_library_versions(tmp_p
     import importlib.metadata
 
     _fake_project(tmp_path)
-    monkeypatch.setattr(compare, "__file__", str(tmp_path / "agents" / "compare.py"))
-    first = compare.code_fingerprint()
-    assert compare.code_fingerprint() == first
+    monkeypatch.setattr(jobs, "__file__", str(tmp_path / "controllers" / "experiments" / "jobs.py"))
+    first = jobs.code_fingerprint()
+    assert jobs.code_fingerprint() == first
     source = tmp_path / "controllers" / "module.py"
     source.write_text("X = 'changed'\n")  # same files, another content
-    assert compare.code_fingerprint() != first
+    assert jobs.code_fingerprint() != first
     source.write_text("X = 'controllers'\n")
-    assert compare.code_fingerprint() == first
+    assert jobs.code_fingerprint() == first
     real = importlib.metadata.version
     monkeypatch.setattr(importlib.metadata, "version", lambda name: "0.0.1" if name == "numpy" else real(name))
-    assert compare.code_fingerprint() != first  # another numpy
+    assert jobs.code_fingerprint() != first  # another numpy
 
 
 # --- statistics -----------------------------------------------------------------------------------

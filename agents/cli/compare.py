@@ -6,8 +6,9 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from agents.compare import DEFAULT, GRID_ALGOS, GRID_BASES, PARTIAL, QUICK, VARIANTS, CompareConfig
+from agents.compare import DEFAULT, GRID_ALGOS, GRID_BASES, QUICK, VARIANTS, CompareConfig
 from agents.envs import CONDITIONS, HELD_OUT_CONDITIONS, TRAINING_CONDITIONS
+from controllers.experiments.jobs import PARTIAL
 from controllers.experiments.options import CommandError, episode_count, output_path, positive_int
 
 from ._common import parse_overrides, parse_seeds

@@ -5,6 +5,10 @@ jobs' order whatever order they finish in, so what a study computes does not dep
 how its jobs were spread over workers.  Ray starts a local cluster of ``num_cpus``
 workers, or joins an existing one at ``address``; its workers import this checkout even
 when it is not installed (the driver puts it on their ``PYTHONPATH``).
+
+A long study keeps each finished job's result in a :class:`JobStore` (``OUT/.partial``) until
+it is written (:func:`run_stored_jobs`): rerunning an interrupted study reuses them, so an
+interruption costs only the jobs that were running.
 """
 
 from __future__ import annotations
@@ -13,12 +17,14 @@ import os
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-__all__ = ["EXECUTORS", "run_jobs", "check_ray_address"]
+__all__ = ["EXECUTORS", "PARTIAL", "run_jobs", "run_stored_jobs", "JobStore", "code_fingerprint", "check_ray_address"]
 
 #: ways to run the jobs
 EXECUTORS: tuple[str, ...] = ("serial", "ray")
 #: seconds to wait for a Ray cluster's head to answer at ``--address`` (Ray itself retries for minutes)
 CONNECT_TIMEOUT = 5.0
+#: folder under a study's output that keeps each finished job's result until the study is written
+PARTIAL = ".partial"
 
 
 def check_ray_address(address: str) -> None:
@@ -132,3 +138,99 @@ def run_jobs(
     finally:
         if bar is not None:
             bar.close()
+
+
+def code_fingerprint() -> str:
+    """A digest of what a job's result depends on besides the job: the project's source files
+    (``puma_impedance_env``, ``controllers``, ``agents``) and the versions of the numerical libraries."""
+    import hashlib
+    from importlib.metadata import PackageNotFoundError, version
+
+    digest = hashlib.sha256()
+    root = Path(__file__).resolve().parents[2]
+    for package in ("puma_impedance_env", "controllers", "agents"):
+        for path in sorted((root / package).rglob("*.py")):
+            digest.update(str(path.relative_to(root)).encode())
+            digest.update(path.read_bytes())
+    for name in ("numpy", "scipy", "pin", "torch", "stable-baselines3", "gymnasium"):
+        try:
+            digest.update(f"{name}={version(name)}".encode())
+        except PackageNotFoundError:
+            digest.update(f"{name}=absent".encode())
+    return digest.hexdigest()
+
+
+class JobStore:
+    """Finished jobs' results as ``folder/<name>.pkl``, each with the job it answers and the code that answered it
+    (:func:`code_fingerprint`): a result is reused only if both are equal.
+
+    :param folder: where the results are kept (created on the first save).
+    :param name: a job's file name (without ``.pkl``); default: its ``name`` attribute.
+    """
+
+    def __init__(self, folder: Path, name: Callable[[Any], str] | None = None) -> None:
+        self.folder = Path(folder)
+        self.name = name if name is not None else (lambda job: job.name)
+        self.fingerprint = code_fingerprint()
+
+    def load(self, job: Any) -> Any | None:
+        """The stored result of ``job``, or ``None`` (none stored, another job's, other code's, or cut short)."""
+        import pickle
+
+        path = self.folder / f"{self.name(job)}.pkl"
+        if not path.exists():
+            return None
+        try:
+            stored_job, fingerprint, result = pickle.loads(path.read_bytes())
+        except Exception:  # (a file cut by the interruption, or of an older layout: run the job again)
+            return None
+        return result if stored_job == job and fingerprint == self.fingerprint else None
+
+    def save(self, job: Any, result: Any) -> None:
+        """Keep ``result`` as the answer of ``job`` (atomically: a file is whole or absent)."""
+        import pickle
+
+        self.folder.mkdir(parents=True, exist_ok=True)
+        path = self.folder / f"{self.name(job)}.pkl"
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_bytes(pickle.dumps((job, self.fingerprint, result)))
+        tmp.replace(path)
+
+
+def run_stored_jobs(
+    fn: Callable[[Any], Any],
+    jobs: Sequence[Any],
+    store: JobStore,
+    executor: str = "serial",
+    address: str | None = None,
+    num_cpus: int | None = None,
+    progress: bool = False,
+    log: Callable[[str], None] | None = None,
+    describe: Callable[[Any], str] | None = None,
+) -> list[Any]:
+    """:func:`run_jobs` that takes the results ``store`` holds for its jobs and stores each new one as it arrives.
+
+    :param store: the results of an interrupted run of the same jobs.
+    :param log: called with one line on the reused results and one per finished job (with ``describe``).
+    :param describe: a job's name for ``log`` (default: the store's file name).
+    Other parameters: :func:`run_jobs`'s.
+    """
+    describe = describe if describe is not None else store.name
+    results: list[Any] = [store.load(job) for job in jobs]
+    reused = sum(r is not None for r in results)
+    if reused and log is not None:
+        log(f"reusing {reused} finished job(s) of an interrupted run ({store.folder})")
+    todo = [i for i, r in enumerate(results) if r is None]
+    done_count = reused
+
+    def arrived(k: int, result: Any) -> None:
+        nonlocal done_count
+        i = todo[k]
+        results[i] = result
+        store.save(jobs[i], result)
+        done_count += 1
+        if log is not None:
+            log(f"[{done_count}/{len(jobs)}] {describe(jobs[i])} done")
+
+    run_jobs(fn, [jobs[i] for i in todo], executor, address, num_cpus, progress=progress, on_result=arrived)
+    return results

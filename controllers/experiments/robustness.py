@@ -12,7 +12,9 @@ vector env (one Pinocchio model per env) with one batched controller per chunk
 (:func:`puma_impedance_env.evaluation.run_batched_episodes`; each episode equals its single-env
 run to rounding).  Chunks are independent jobs, in process or through Ray (``--address``
 joins a cluster, ``--workers`` starts a local one); their composition is fixed, so the
-result does not depend on how they were spread.
+result does not depend on how they were spread.  The command keeps each finished chunk in
+``OUT/.partial/`` until the study is written: rerunning an interrupted study (the same command)
+runs only the chunks that had not finished, with the same result.
 
 **Statistics** per controller and noise setting, over the episodes: mean with its 95 %
 Student-t interval, percentiles 5/50/95/99 and the worst case of every metric; failure
@@ -40,6 +42,7 @@ import csv
 import io
 import json
 import math
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
@@ -58,7 +61,7 @@ from puma_impedance_env.reporting import (
 from puma_impedance_env.validation import integer
 
 from ..registry import CONTROLLERS, make_controller
-from .jobs import EXECUTORS, run_jobs
+from .jobs import EXECUTORS, PARTIAL, JobStore, run_jobs, run_stored_jobs
 from .options import OVERWRITE_HELP, CommandError, episode_count, output_path, positive_float, positive_int, seed_int, write_outputs
 
 __all__ = [
@@ -155,6 +158,11 @@ class Chunk:
 
     def describe(self) -> str:
         return f"{self.controller}, {self.setting}, seeds {self.seeds[0]}-{self.seeds[-1]}"
+
+    @property
+    def name(self) -> str:
+        """The chunk's file name in a :class:`~.jobs.JobStore` (the ranges are checked by the store's equality)."""
+        return f"{self.controller}_noise-{'on' if self.noise else 'off'}_seeds-{self.seeds[0]}-{self.seeds[-1]}"
 
 
 def _factors(parameters: Any, nominal: Any) -> dict[str, float]:
@@ -383,6 +391,7 @@ def run_robustness(
     error_bound: float = DEFAULT_ERROR_BOUND,
     progress: bool = False,
     range_bins: int = RANGE_BINS,
+    store: Path | None = None,
 ) -> dict[str, Any]:
     """Run the study and write its files into ``out`` (see the module doc); returns the JSON payload.
 
@@ -400,12 +409,18 @@ def run_robustness(
     :param error_bound: the failure bound on the RMS tracking error (m).
     :param progress: a progress bar over the jobs.
     :param range_bins: groups of the failure probability against each parameter (at most ``episodes``).
+    :param store: a folder that keeps each finished chunk (:class:`~.jobs.JobStore`): a rerun of an interrupted study
+        reuses them, the results unchanged.  ``None``: none kept.
     """
     header, settings = study_settings(episodes, seed, noise, randomization, controllers, chunk_size, force_bound,
                                       error_bound, range_bins)  # fmt: skip
     controllers, overrides, range_bins = header["controllers"], header["randomization"], header["range_bins"]
     chunks = plan_chunks(controllers, settings, header["episodes"], header["seed"], header["chunk_size"], overrides)
-    results = run_jobs(run_chunk, chunks, executor, address, workers, progress=progress)
+    if store is None:
+        results = run_jobs(run_chunk, chunks, executor, address, workers, progress=progress)
+    else:
+        results = run_stored_jobs(run_chunk, chunks, JobStore(store), executor, address, workers, progress=progress,
+                                  log=lambda line: print(f"robustness: {line}") if line.startswith("reusing") else None)  # fmt: skip
     grouped: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for chunk, rows in zip(chunks, results):
         grouped.setdefault((chunk.controller, chunk.setting), []).extend(rows)
@@ -648,10 +663,23 @@ def _main(args: argparse.Namespace) -> int:
         refuse_other_settings(out, *study_settings(args.episodes, args.seed, args.noise, overrides, controllers,
                                                    args.chunk_size, args.force_bound, args.error_bound / 1e3,
                                                    range_bins=args.range_bins))  # fmt: skip
-    payload = write_outputs(out, lambda folder: run_robustness(
-        folder, args.episodes, args.seed, args.noise, overrides, controllers, args.chunk_size, executor, args.address,
-        args.workers, args.force_bound, args.error_bound / 1e3, progress=not args.no_progress, range_bins=args.range_bins,
-    ), args.overwrite)  # fmt: skip
+    partial = out / PARTIAL  # (each finished chunk, kept until the study is written: a rerun after Ctrl-C reuses them)
+    ran = []
+
+    def produce(folder: Path) -> dict[str, Any]:
+        payload = run_robustness(
+            folder, args.episodes, args.seed, args.noise, overrides, controllers, args.chunk_size, executor, args.address,
+            args.workers, args.force_bound, args.error_bound / 1e3, progress=not args.no_progress,
+            range_bins=args.range_bins, store=partial,
+        )  # fmt: skip
+        ran.append(True)
+        return payload
+
+    try:
+        payload = write_outputs(out, produce, args.overwrite)
+    finally:
+        if ran:  # (the study is written, or kept beside out: the chunks have served)
+            shutil.rmtree(partial, ignore_errors=True)
     print((out / "robustness.md").read_text())
     print(f"{payload['episodes']} episodes per column; wrote {out}/")
     return 0
