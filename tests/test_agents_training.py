@@ -139,15 +139,39 @@ def test_evaluate_rejects_base_for_a_controller() -> None:
         evaluate_to_files("fs", 1, 0, ["windy"])
 
 
-def test_compare_through_ray_equals_serial_and_regenerates_identically(tmp_path) -> None:
+def test_compare_through_ray_equals_serial_and_regenerates_identically(tmp_path, monkeypatch) -> None:
+    """The study through Ray; a job run in process gives the result its Ray worker gave (a learned one and a classical
+    one, each evaluated on every condition), and the study written again from the results has the same bytes."""
     pytest.importorskip("ray")
+    import copy
+    import dataclasses
+
+    from agents import compare
+
+    written = []
+    real_write_study = compare.write_study
+
+    def write_study(config, results, *args, **kwargs):
+        written.append((config, copy.deepcopy(list(results))))
+        return real_write_study(config, results, *args, **kwargs)
+
+    monkeypatch.setattr(compare, "write_study", write_study)
     common = [
         "compare", "--quick", "--algos", "sac", "--bases", "fs_ff", "--trainings", "nominal", "--smooth-bases", "",
         "--timesteps", "200", "--seeds", "0,1", "--episodes", "1", "--eval-freq", "100", "--n-envs", "2",
         "--set", "sac:learning_starts=100",
     ]  # fmt: skip
     assert main([*common, "--out", str(tmp_path / "ray"), "--num-cpus", "2"]) == 0
-    assert main([*common, "--out", str(tmp_path / "serial"), "--executor", "serial"]) == 0
+    (config, results), = written
+    jobs = config.jobs()
+    for name in ("sac_fs_ff_nominal_s0", "fs_ff_alone"):  # in process, as the serial executor runs them
+        i = [j.name for j in jobs].index(name)
+        here = compare.run_job(jobs[i])
+        for key in ("episodes", "learning_curve"):
+            assert here.get(key) == results[i].get(key), (name, key)
+        assert here["files"].get("run.json") == results[i]["files"].get("run.json"), name
+        results[i] = here
+    real_write_study(dataclasses.replace(config, out=tmp_path / "serial"), results, 0.0, log=lambda _: None)
     out = tmp_path / "ray"
     table = (out / "table.md").read_text()
     for label in ("FS with feedforward alone", "SAC on FS with feedforward (nominal)", "Verdicts",

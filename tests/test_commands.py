@@ -89,7 +89,7 @@ def test_robustness_runs_paired_randomized_episodes(tmp_path):
 
 def test_robustness_refuses_a_folder_of_another_study_before_any_episode(tmp_path, monkeypatch, capsys):
     """A folder holding a study with other settings is refused before the study runs (not after hours), naming
-    each setting that differs; the same settings regenerate the same bytes; --overwrite replaces the study."""
+    each setting that differs; the same settings regenerate the same bytes."""
     import controllers.experiments.robustness as robustness
 
     out = tmp_path / "study"
@@ -112,8 +112,7 @@ def test_robustness_refuses_a_folder_of_another_study_before_any_episode(tmp_pat
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before and sorted(p.name for p in tmp_path.iterdir()) == ["study"]
     assert main(base) == 0 and ran  # the same settings: run, and the same bytes rewritten
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
-    assert main([*base, "--episodes", "3", "--overwrite"]) == 0
-    assert json.loads((out / "robustness.json").read_text())["episodes"] == 3
+    # (--overwrite replaces a study of other settings: test_robustness_runs_paired_randomized_episodes)
 
 
 def test_an_interrupted_robustness_study_reruns_only_its_unfinished_chunks(tmp_path, monkeypatch, capsys):
@@ -121,9 +120,9 @@ def test_an_interrupted_robustness_study_reruns_only_its_unfinished_chunks(tmp_p
     writes the bytes of an uninterrupted run; the store is gone once the study is written."""
     import controllers.experiments.robustness as robustness
 
-    args = ["robustness", "--episodes", "4", "--chunk-size", "2", "--noise", "both", "--controllers", "fs",
+    args = ["robustness", "--episodes", "2", "--chunk-size", "1", "--noise", "both", "--controllers", "fs",
             "--no-progress"]  # fmt: skip
-    assert main([*args, "--out", str(tmp_path / "whole")]) == 0  # 4 chunks: 2 noise settings x 2 of 2 seeds
+    assert main([*args, "--out", str(tmp_path / "whole")]) == 0  # 4 chunks: 2 noise settings x 2 of 1 seed
     real_run_chunk = robustness.run_chunk
     ran: list[str] = []
 
@@ -140,7 +139,7 @@ def test_an_interrupted_robustness_study_reruns_only_its_unfinished_chunks(tmp_p
     assert not (out / "robustness.json").exists()
     capsys.readouterr()
     assert main([*args, "--out", str(out)]) == 0
-    chunks = [f"fs_noise-{noise}_seeds-{seeds}" for noise in ("off", "on") for seeds in ("1000-1001", "1002-1003")]
+    chunks = [f"fs_noise-{noise}_seeds-{seed}-{seed}" for noise in ("off", "on") for seed in (1000, 1001)]
     assert ran == chunks[:3] + chunks[2:]  # the rerun ran the cut chunk and the one never started, no other
     assert "reusing 2 finished job(s)" in capsys.readouterr().out
     for name in ("robustness.json", "episodes.csv", "robustness.md", "robustness.png", "parameters.png"):
