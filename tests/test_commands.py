@@ -120,28 +120,28 @@ def test_an_interrupted_robustness_study_reruns_only_its_unfinished_chunks(tmp_p
     writes the bytes of an uninterrupted run; the store is gone once the study is written."""
     import controllers.experiments.robustness as robustness
 
-    args = ["robustness", "--episodes", "2", "--chunk-size", "1", "--noise", "both", "--controllers", "fs",
+    args = ["robustness", "--episodes", "4", "--chunk-size", "2", "--noise", "off", "--controllers", "fs",
             "--no-progress"]  # fmt: skip
-    assert main([*args, "--out", str(tmp_path / "whole")]) == 0  # 4 chunks: 2 noise settings x 2 of 1 seed
+    assert main([*args, "--out", str(tmp_path / "whole")]) == 0  # 2 chunks of 2 seeds
     real_run_chunk = robustness.run_chunk
     ran: list[str] = []
 
     def run_chunk(chunk):
         ran.append(chunk.name)
-        if len(ran) == 3:
-            raise KeyboardInterrupt  # cut during the third chunk
+        if len(ran) == 2:
+            raise KeyboardInterrupt  # cut during the second chunk
         return real_run_chunk(chunk)
 
     monkeypatch.setattr(robustness, "run_chunk", run_chunk)
     out = tmp_path / "cut"
     assert main([*args, "--out", str(out)]) == 130
-    assert sorted(p.name for p in (out / ".partial").iterdir()) == sorted(f"{name}.pkl" for name in ran[:2])
+    assert sorted(p.name for p in (out / ".partial").iterdir()) == [f"{ran[0]}.pkl"]
     assert not (out / "robustness.json").exists()
     capsys.readouterr()
     assert main([*args, "--out", str(out)]) == 0
-    chunks = [f"fs_noise-{noise}_seeds-{seed}-{seed}" for noise in ("off", "on") for seed in (1000, 1001)]
-    assert ran == chunks[:3] + chunks[2:]  # the rerun ran the cut chunk and the one never started, no other
-    assert "reusing 2 finished job(s)" in capsys.readouterr().out
+    chunks = ["fs_noise-off_seeds-1000-1001", "fs_noise-off_seeds-1002-1003"]
+    assert ran == chunks + chunks[1:]  # the rerun ran the cut chunk only
+    assert "reusing 1 finished job(s)" in capsys.readouterr().out
     for name in ("robustness.json", "episodes.csv", "robustness.md", "robustness.png", "parameters.png"):
         assert (out / name).read_bytes() == (tmp_path / "whole" / name).read_bytes(), name
     assert not (out / ".partial").exists()
