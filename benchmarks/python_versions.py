@@ -2,7 +2,7 @@
 
 For each interpreter (``python3.11``, ``python3.12``, ``python3.13`` on the ``PATH`` or from
 pyenv, or those given), in a fresh virtual environment in a temporary folder: ``pip install ".[test]"`` and
-``python -m pytest -q``, as the README's quick start says.  Records the interpreter's version,
+``python -m pytest -q -n auto``, as the README's quick start says.  Records the interpreter's version,
 whether the install succeeded, whether the suite passed, and its failures and errors; no
 timings and no test counts, so the record regenerates identically while the suite passes.
 
@@ -64,7 +64,7 @@ def check(interpreter: str) -> dict[str, Any]:
         if install.returncode != 0:
             record["install_error"] = install.stderr.strip().splitlines()[-1:] or ["?"]
             return record
-        tests = subprocess.run([python, "-m", "pytest", "-q", "-p", "no:cacheprovider"], cwd=clone,
+        tests = subprocess.run([python, "-m", "pytest", "-q", "-n", "auto", "-p", "no:cacheprovider"], cwd=clone,
                                capture_output=True, text=True)  # fmt: skip
         counts = _summary_counts(tests.stdout)  # (failures only: the number of tests grows with the suite)
         record.update(failed=counts["failed"], errors=counts["errors"], tests_passed=tests.returncode == 0)
