@@ -220,7 +220,6 @@ def load_urdf_model(path: str | None = None, gravity: float = GRAVITY) -> pin.Mo
     return model
 
 
-
 def dh_links(value: Any, name: str = "links") -> tuple[DHLink, ...]:
     """``value`` as the 6 DH links of an arm (a tuple or list of :class:`DHLink`), or a ``ValueError`` naming ``name``."""
     links = tuple(value) if isinstance(value, (tuple, list)) else ()
